@@ -154,3 +154,49 @@ def test_codes_have_names() -> None:
     flags = SafetyCode.TCP_SPEED_LIMIT | SafetyCode.ESTOP_HALT
     assert codes.names(flags) == ("TCP_SPEED_LIMIT", "ESTOP_HALT")
     assert codes.names(0) == ()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7))
+def test_condition_number_equals_the_singular_value_ratio(q: list[float]) -> None:
+    # Computed from the eigenvalues of J Jᵀ; it must agree with the SVD wherever it can
+    # matter (the thresholds are 60 and 200).
+    from gulim_console.safety import singularity
+
+    J = _ik().jacobian(np.array(q))
+    s = np.linalg.svd(J, compute_uv=False)
+    kappa_svd = s[0] / s[-1]
+    kappa = singularity.condition_number(J)
+    if kappa_svd < 1e4:
+        assert kappa == pytest.approx(kappa_svd, rel=1e-8)
+    else:
+        assert kappa > 1e3
+
+
+def test_condition_number_is_infinite_for_a_rank_deficient_or_bad_jacobian() -> None:
+    from gulim_console.safety import singularity
+
+    J = _ik().jacobian(np.array(dh.Q_HOME_RAD["r"]))
+    J[5] = 0.0
+    assert singularity.condition_number(J) == np.inf
+    J[0, 0] = np.nan
+    assert singularity.condition_number(J) == np.inf
+
+
+def test_an_arm_at_rest_on_its_goal_stays_exactly_there_with_its_clearances(ik: ArmIK) -> None:
+    from gulim_console.safety import collision
+
+    model = collision.CollisionModel()
+    q = np.array(dh.Q_HOME_RAD["r"])
+    around = collision.Surroundings(model, "r", np.array(dh.Q_HOME_RAD["l"]))
+    first = safety.apply(safety.start(q), q, DT, CFG, ik, surroundings=around)
+    assert first.flags == SafetyCode.NONE
+    np.testing.assert_array_equal(first.state.q_rad, q)
+    assert not first.state.v_rad_s.any()
+    assert np.isfinite(first.condition_number)
+    # The other arm moves closer while this one rests: the clearance follows it.
+    near = collision.Surroundings(model, "r", np.array(dh.Q_HOME_RAD["l"]) + 0.3)
+    again = safety.apply(first.state, q, DT, CFG, ik, surroundings=near)
+    assert again.clearance == model.clearance("r", q, near.q_other_rad, CFG.table_top_z_m)
+    assert again.clearance != first.clearance
+    assert again.condition_number == first.condition_number

@@ -60,6 +60,9 @@ kept right-handed, so its ``y_M`` points from the thumb towards the little finge
 
 from __future__ import annotations
 
+import math
+from typing import NamedTuple
+
 import numpy as np
 
 from gulim_console.capture.skeleton import Finger, Side, Skeleton, fingertip_bone, hand_bone
@@ -91,6 +94,12 @@ R_FIX: dict[str, F64] = {s: P_BVH_TO_ROBOT @ a for s, a in _A_HANDM.items()}
 """``R_fix(side)``: handM axes (columns) in the robot-relabelled hand frame, shape (3, 3)."""
 for _r in R_FIX.values():
     _r.flags.writeable = False
+
+
+_Q_P: F64 = quat.from_matrix(P_BVH_TO_ROBOT)
+_Q_P_INV_FIX: dict[str, F64] = {
+    s: quat.multiply(quat.conjugate(_Q_P), quat.from_matrix(r)) for s, r in R_FIX.items()
+}
 
 
 def bvh_to_robot_position(p_bvh: F64) -> F64:
@@ -168,15 +177,66 @@ def hand_pose_robot(skel: Skeleton, p_world: F64, q_world: F64, side: Side) -> t
         CaptureError: on wrong shapes, non-finite values or an unknown side.
     """
     q = _checked_q(skel, q_world)
+    p = _checked_p(skel, p_world)
+    i = skel.index(hand_bone(side))
+    return _hand_pose(p[i], q[i], side)
+
+
+class HandSignals(NamedTuple):
+    """What the engine reads of one hand in one frame (see ``hand_signals``)."""
+
+    z_ind: float
+    """Index finger indicator, as ``finger_indicator``."""
+    z_mid: float
+    """Middle finger indicator, as ``finger_indicator``."""
+    p_m: F64
+    """Wrist position in robot axes [m], shape (3,), as ``hand_pose_robot``."""
+    q_wxyz: F64
+    """F_handM in robot axes, wxyz with w >= 0, shape (4,), as ``hand_pose_robot``."""
+
+
+def hand_signals(skel: Skeleton, p_world: F64, q_world: F64) -> dict[Side, HandSignals]:
+    """Both hands' indicators and poses from one frame, the arrays checked once.
+
+    The same values as ``finger_indicator`` and ``hand_pose_robot`` (the engine's 250 Hz
+    path: those check the whole frame on every call, six times a frame). The indicator is
+    computed in closed form: ``canonical(inverse(q_hand) ⊗ q_tip)`` has
+    ``w = |q_hand · q_tip| / (|q_hand| |q_tip|)``, which is ``z`` (module docstring).
+
+    Raises:
+        CaptureError: on wrong shapes, non-finite values or zero quaternions.
+    """
+    q = _checked_q(skel, q_world)
+    p = _checked_p(skel, p_world)
+    out: dict[Side, HandSignals] = {}
+    for side in ("r", "l"):
+        i = skel.index(hand_bone(side))
+        q_hand = q[i]
+        z = [
+            _indicator(q_hand, q[skel.index(fingertip_bone(side, f))]) for f in ("index", "middle")
+        ]
+        p_m, q_m = _hand_pose(p[i], q_hand, side)
+        out[side] = HandSignals(z[0], z[1], p_m, q_m)
+    return out
+
+
+def _indicator(q_hand: F64, q_tip: F64) -> float:
+    return abs(float(q_hand @ q_tip)) / math.sqrt(float(q_hand @ q_hand) * float(q_tip @ q_tip))
+
+
+def _hand_pose(p_hand_bvh: F64, q_hand_bvh: F64, side: Side) -> tuple[F64, F64]:
+    # P R_hand Pᵀ R_fix as quaternions: q_P ⊗ q_hand ⊗ (q_P* ⊗ q_fix), no matrices.
+    q_m = quat.multiply(quat.multiply(_Q_P, q_hand_bvh), _Q_P_INV_FIX[side])
+    return bvh_to_robot_position(p_hand_bvh), quat.canonical(quat.normalize(q_m))
+
+
+def _checked_p(skel: Skeleton, p_world: F64) -> F64:
     p = np.asarray(p_world, dtype=float)
     if p.shape != (len(skel), 3):
         raise CaptureError(f"positions must have shape ({len(skel)}, 3), got {p.shape}")
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise CaptureError("bone positions contain NaN or infinite values")
-    i = skel.index(hand_bone(side))
-    R_hand_robot = bvh_to_robot_rotation(quat.to_matrix(q[i]))
-    R_handM_robot = R_hand_robot @ R_FIX[side]
-    return bvh_to_robot_position(p[i]), quat.from_matrix(R_handM_robot)
+    return p
 
 
 def _checked_q(skel: Skeleton, q_world: F64) -> F64:

@@ -176,9 +176,9 @@ def _finite_hand(hand: HandInput) -> bool:
     return (
         math.isfinite(hand.z_ind)
         and math.isfinite(hand.z_mid)
-        and bool(np.all(np.isfinite(hand.p_hand_m)))
-        and bool(np.all(np.isfinite(hand.q_hand_wxyz)))
-        and float(np.linalg.norm(hand.q_hand_wxyz)) > 1e-6
+        and bool(np.isfinite(hand.p_hand_m).all())
+        and bool(np.isfinite(hand.q_hand_wxyz).all())
+        and float(hand.q_hand_wxyz @ hand.q_hand_wxyz) > 1e-12
     )
 
 

@@ -126,7 +126,7 @@ def stopping_point(state: SafetyState, cfg: SafetyConfig, kin: ArmKinematics) ->
     """Where the arm comes to rest braking at the acceleration limit, shape (7,) [rad]."""
     v = state.v_rad_s
     q = state.q_rad + v * np.abs(v) / (2.0 * cfg.max_joint_accel_rad_s2)
-    return np.clip(q, kin.q_min + cfg.joint_margin_rad, kin.q_max - cfg.joint_margin_rad)
+    return _clip(q, kin.q_min + cfg.joint_margin_rad, kin.q_max - cfg.joint_margin_rad)
 
 
 def apply(
@@ -162,52 +162,64 @@ def apply(
         return FilterResult(
             SafetyState(q, np.zeros_like(q), state.kappa), SafetyCode.NON_FINITE_INPUT, math.nan
         )
+    # Plain ufuncs and array methods below, not np.clip / np.any: on (7,) arrays their
+    # Python wrappers cost several times the arithmetic (~100 -> ~35 µs a call).
     goal = np.asarray(q_goal_rad, float)
-    if goal.shape != q.shape or not np.all(np.isfinite(goal)):
+    if goal.shape != q.shape or not np.isfinite(goal).all():
         flags |= SafetyCode.NON_FINITE_INPUT
         goal = q
     if halt:
         goal = q
     q_lo = kin.q_min + cfg.joint_margin_rad
     q_hi = kin.q_max - cfg.joint_margin_rad
-    clamped = np.clip(goal, q_lo, q_hi)
-    if np.any(clamped != goal):
+    if not v_prev.any() and (goal == q).all() and (q >= q_lo).all() and (q <= q_hi).all():
+        # At rest on its goal inside the range (a third of the cycles of a session): every
+        # bound below contains 0, so nothing moves and no limit acts; only the clearances
+        # (the other arm may have moved) and a missing condition number are computed.
+        kappa = state.kappa
+        if not math.isfinite(kappa):
+            kappa = singularity.condition_number(kin.jacobian(q))
+        clearance = None if surroundings is None else surroundings.clearance(q, cfg.table_top_z_m)
+        return FilterResult(SafetyState(q, v_prev, kappa), flags, kappa, clearance)
+    clamped = _clip(goal, q_lo, q_hi)
+    if (clamped != goal).any():
         flags |= SafetyCode.JOINT_POSITION_LIMIT
     goal, jumped = step_limit.clamp(q, clamped, cfg.max_relative_target_rad)
     if jumped:
         flags |= SafetyCode.STEP_CLAMP
 
     v_max = np.minimum(kin.v_max * cfg.joint_speed_fraction, cfg.max_joint_speed_rad_s)
-    a_max = np.full_like(q, cfg.max_joint_accel_rad_s2)
+    a_max = cfg.max_joint_accel_rad_s2
     if halt:
         v_want = np.zeros_like(q)
     else:
         # Approach the goal no faster than one can brake to rest on it: no overshoot.
         e = goal - q
-        v_stop = a_max * (np.sqrt(dt_s * dt_s + 2.0 * np.abs(e) / a_max) - dt_s)
-        v_want = np.sign(e) * np.minimum(np.abs(e) / dt_s, v_stop)
+        e_abs = np.abs(e)
+        v_stop = a_max * (np.sqrt(dt_s * dt_s + 2.0 * e_abs / a_max) - dt_s)
+        v_want = np.sign(e) * np.minimum(e_abs / dt_s, v_stop)
     v_box_lo, v_box_hi = velocity_limit.bounds(v_max)
     a_lo, a_hi = acceleration_limit.bounds(v_prev, a_max, dt_s)
     b_lo, b_hi = joint_limit.braking_velocity_bounds(q, q_lo, q_hi, a_max, dt_s)
     v = v_want
-    if np.any((v < v_box_lo) | (v > v_box_hi)):
+    if ((v < v_box_lo) | (v > v_box_hi)).any():
         flags |= SafetyCode.JOINT_VELOCITY_LIMIT
-    v = np.clip(v, v_box_lo, v_box_hi)
-    if np.any((v < a_lo) | (v > a_hi)):
+    v = _clip(v, v_box_lo, v_box_hi)
+    if ((v < a_lo) | (v > a_hi)).any():
         flags |= SafetyCode.JOINT_ACCELERATION_LIMIT
-    lo = np.maximum(np.maximum(v_box_lo, a_lo), b_lo)
-    hi = np.minimum(np.minimum(v_box_hi, a_hi), b_hi)
-    v = np.clip(v, np.maximum(v_box_lo, a_lo), np.minimum(v_box_hi, a_hi))
-    if np.any((v < b_lo) | (v > b_hi)):
+    va_lo, va_hi = np.maximum(v_box_lo, a_lo), np.minimum(v_box_hi, a_hi)
+    lo, hi = np.maximum(va_lo, b_lo), np.minimum(va_hi, b_hi)
+    v = _clip(v, va_lo, va_hi)
+    if ((v < b_lo) | (v > b_hi)).any():
         flags |= SafetyCode.JOINT_POSITION_LIMIT
-    v = np.clip(v, lo, hi)
+    v = _clip(v, lo, hi)
 
     # Cartesian limits judge the step actually about to be taken (a far goal's chord says
     # little about the next 4 ms), then shorten it; the joint box is re-applied after.
     kappa_now = state.kappa
     if not math.isfinite(kappa_now):
         kappa_now = singularity.condition_number(kin.jacobian(q))
-    if np.any(v != 0.0):
+    if v.any():
         s_tcp = tcp_speed.scale(
             kin.tcp_position(q), kin.tcp_position(q + v * dt_s), cfg.max_tcp_speed_m_s, dt_s
         )
@@ -227,7 +239,7 @@ def apply(
                 else SafetyCode.DECELERATE_FOR_SINGULARITY
             )
             v = s_sing * v
-        v = np.clip(v, lo, hi)
+        v = _clip(v, lo, hi)
     clearance = None
     if surroundings is not None:
         clearance = surroundings.clearance(q, cfg.table_top_z_m)
@@ -238,14 +250,19 @@ def apply(
                 if s_col == 0.0
                 else SafetyCode.DECELERATE_FOR_COLLISION
             )
-            v = np.clip(s_col * v, lo, hi)
+            v = _clip(s_col * v, lo, hi)
     # Only reachable if the previous state broke the invariant (e.g. a state that did not
     # come from this filter): position and speed win over acceleration.
-    v = np.clip(v, np.maximum(v_box_lo, b_lo), np.minimum(v_box_hi, b_hi))
-    q_next = np.clip(q + v * dt_s, np.minimum(q, q_lo), np.maximum(q, q_hi))
+    v = _clip(v, np.maximum(v_box_lo, b_lo), np.minimum(v_box_hi, b_hi))
+    q_next = _clip(q + v * dt_s, np.minimum(q, q_lo), np.maximum(q, q_hi))
     v = (q_next - q) / dt_s
-    kappa = singularity.condition_number(kin.jacobian(q_next)) if np.any(v != 0.0) else kappa_now
+    kappa = singularity.condition_number(kin.jacobian(q_next)) if v.any() else kappa_now
     return FilterResult(SafetyState(q_next, v, kappa), flags, kappa, clearance)
+
+
+def _clip(x: F64, lo: F64 | float, hi: F64 | float) -> F64:
+    """``np.clip`` semantics (``min(max(x, lo), hi)``) without its dispatch overhead."""
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _collision_scale(
@@ -262,7 +279,7 @@ def _collision_scale(
     step would end at or past the stop distance, so a fast approach (or a short slow zone)
     still halts in time; at the default speeds the ramp alone has slowed it well before.
     """
-    if not np.any(v != 0.0):
+    if not v.any():
         return 1.0
     # Discrete braking at a_max from v covers v²/(2a) + v·dt/2.
     dq_rest = v * (1.5 * dt_s + np.abs(v) / (2.0 * cfg.max_joint_accel_rad_s2))

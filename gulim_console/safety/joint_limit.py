@@ -20,7 +20,7 @@ def clamp(q: F64, q_min: F64, q_max: F64, margin_rad: float = 0.0) -> F64:
 
 
 def braking_velocity_bounds(
-    q: F64, q_lo: F64, q_hi: F64, a_max: F64, dt_s: float
+    q: F64, q_lo: F64, q_hi: F64, a_max: F64 | float, dt_s: float
 ) -> tuple[F64, F64]:
     """Velocity bounds [rad/s] from which the joints can still stop inside ``[q_lo, q_hi]``.
 
@@ -28,7 +28,7 @@ def braking_velocity_bounds(
         q: current target, shape (7,) [rad].
         q_lo: lower bound (limit + margin), shape (7,) [rad].
         q_hi: upper bound (limit − margin), shape (7,) [rad].
-        a_max: acceleration limit, shape (7,) [rad/s²].
+        a_max: acceleration limit, scalar or shape (7,) [rad/s²].
         dt_s: cycle time [s].
 
     Returns:

@@ -17,11 +17,18 @@ from gulim_console.math.quat import F64
 
 
 def condition_number(J: F64) -> float:
-    """``σ_max / σ_min`` of ``J`` (inf when rank deficient or non-finite)."""
-    if not np.all(np.isfinite(J)):
+    """``σ_max / σ_min`` of ``J``, shape (6, n ≥ 6); inf when non-finite or ``σ_min ≤ 1e-12``.
+
+    From the eigenvalues of ``J Jᵀ`` (the squared singular values): half the cost of an
+    SVD. Squaring costs accuracy only where ``κ`` is far beyond ``hard`` (relative error
+    about ``1e-16 · κ²``; a Jacobian singular up to rounding reads about 1e8), where the
+    answer is "halt" either way.
+    """
+    JJt = J @ J.T
+    if not np.isfinite(JJt).all():
         return math.inf
-    s = np.linalg.svd(J, compute_uv=False)
-    return float(s[0] / s[-1]) if s[-1] > 1e-12 else math.inf
+    lam = np.linalg.eigvalsh(JJt)
+    return math.sqrt(lam[-1] / lam[0]) if lam[0] > 1e-24 else math.inf
 
 
 def scale(kappa_now: float, kappa_next: float, lower: float, hard: float) -> float:

@@ -16,5 +16,5 @@ from gulim_console.math.quat import F64
 def clamp(q_prev: F64, q_goal: F64, max_relative_target_rad: float) -> tuple[F64, bool]:
     """``(q_goal clamped to q_prev ± max_relative_target_rad, whether it was clamped)``."""
     d = np.asarray(q_goal, float) - q_prev
-    dc = np.clip(d, -max_relative_target_rad, max_relative_target_rad)
-    return q_prev + dc, bool(np.any(dc != d))
+    dc = np.minimum(np.maximum(d, -max_relative_target_rad), max_relative_target_rad)
+    return q_prev + dc, bool((dc != d).any())

@@ -18,7 +18,8 @@ def scale(p_now_m: F64, p_next_m: F64, max_speed_m_s: float, dt_s: float) -> flo
         max_speed_m_s: the cap [m/s].
         dt_s: cycle time [s].
     """
-    dist = float(np.linalg.norm(np.asarray(p_next_m) - p_now_m))
+    d = np.asarray(p_next_m) - p_now_m
+    dist = math.sqrt(float(d @ d))
     allowed = max_speed_m_s * dt_s
     if not math.isfinite(dist) or dist <= allowed:
         return 1.0 if math.isfinite(dist) else 0.0

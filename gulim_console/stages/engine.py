@@ -103,17 +103,18 @@ def hand_inputs(
     n = len(frame.bone_names)
     p = np.asarray(frame.positions_m, float).reshape(n, 3)
     q = np.asarray(frame.quats_wxyz, float).reshape(n, 4)
-    norms = np.linalg.norm(q, axis=1)
-    if not np.all(np.abs(norms - 1.0) < 1e-3):  # also catches NaN
+    norms_sq = np.einsum("ij,ij->i", q, q)
+    if not (np.abs(norms_sq - 1.0) < 2e-3).all():  # |q| within 1e-3 of 1; also catches NaN
         raise CaptureError("frame has non-unit or non-finite quaternions")
+    signals = hands.hand_signals(skel, p, q)
     out: dict[str, teleop.HandInput] = {}
     for s in SIDES:
-        p_h, q_h = hands.hand_pose_robot(skel, p, q, s)
+        h = signals[s]
         out[s] = teleop.HandInput(
-            z_ind=hands.finger_indicator(skel, q, s, "index"),
-            z_mid=hands.finger_indicator(skel, q, s, "middle"),
-            p_hand_m=p_h,
-            q_hand_wxyz=q_h,
+            z_ind=h.z_ind,
+            z_mid=h.z_mid,
+            p_hand_m=h.p_m,
+            q_hand_wxyz=h.q_wxyz,
             arm_angle_rad=operator_arm_angle(frame.bone_names, p, s) if arm_angle else math.nan,
         )
     return out
