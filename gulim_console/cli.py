@@ -20,6 +20,17 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"gulim: error: {message} (see `{self.prog} --help`)\n")
 
 
+def _rt_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run under SCHED_FIFO at priority N, 1-98 (default 0: normal scheduling); "
+        "for a control loop on a shared machine, see README, Deployment",
+    )
+
+
 def _bus_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("bus")
     g.add_argument(
@@ -118,6 +129,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--no-record", action="store_true", help="do not record the session")
     d.add_argument("--no-camera", action="store_true", help="do not render the robot camera")
+    d.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the engine and the bridge under SCHED_FIFO at priority N (process "
+        "isolation only; default 0: normal scheduling)",
+    )
 
     c = sub.add_parser("capture", help="publish operator skeleton frames")
     csub = c.add_subparsers(dest="source", required=True, parser_class=_Parser)
@@ -172,11 +191,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("engine", help="gestures → GuLiM → IK → joint targets at 250 Hz")
     e.add_argument("--rate-hz", type=float, default=None, help="engine rate (default 250 Hz)")
+    _rt_arg(e)
     _bus_args(e)
 
     b = sub.add_parser("bridge", help="a robot: simulation or real YuMi")
     bsub = b.add_subparsers(dest="robot", required=True, parser_class=_Parser)
     bs = bsub.add_parser("sim", help="YuMi in MuJoCo, real time, the paper's experiment scene")
+    _rt_arg(bs)
     _bus_args(bs)
     be = bsub.add_parser("egm", help="the real YuMi over ABB EGM (UDP), grippers over RWS")
     be.add_argument("--egm-port-left", type=int, default=6511, help="UDP port, left arm")
@@ -187,6 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="URL",
         help="controller's RWS, e.g. http://192.168.125.1 (default: grippers unavailable)",
     )
+    _rt_arg(be)
     _bus_args(be)
 
     cam = sub.add_parser("camera", help="robot camera rendered offscreen, published as JPEG")
@@ -275,6 +297,21 @@ def build_parser() -> argparse.ArgumentParser:
     bco.add_argument("--clients", type=int, default=5, help="supervisor tabs (default 5)")
     bco.add_argument("--duration", type=float, default=15.0, metavar="S", help="measure S s")
     bco.add_argument("--json", type=Path, default=None, metavar="FILE")
+    bco.add_argument(
+        "--browser-priority",
+        choices=("idle", "normal"),
+        default="idle",
+        help="the supervisors' Chromium's CPU priority: idle (default; in the ward the tabs "
+        "are on other machines) or normal (sharing the cores with the pipeline)",
+    )
+    bco.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="SCHED_FIFO priority of the engine and the bridge (default 20 where permitted, "
+        "else 0; 0: normal scheduling)",
+    )
     bi = bench_sub.add_parser("ik", help="ArmIK vs TRAC-IK (pytracik): global and tracking")
     bi.add_argument("--json", type=Path, default=None, metavar="FILE")
     bi.add_argument("--n", type=int, default=1000, help="random reachable poses per test")
@@ -313,6 +350,10 @@ def _run_stage(ns: argparse.Namespace) -> int:
 
         capture_source = make_source(ns.source, vars(ns))
     stop = stop_event(ns.duration)
+    if getattr(ns, "rt_priority", 0):
+        from gulim_console.stages import realtime
+
+        realtime.enter(ns.rt_priority)  # before the session: its threads inherit it
     session = open_session(_bus(ns))
     from gulim_console.stages.heartbeat import Heartbeat
 
@@ -457,6 +498,7 @@ def _dispatch(ns: argparse.Namespace) -> int:
             console=not ns.no_console,
             record_dir=None if ns.no_record else ns.record_dir,
             camera=not ns.no_camera,
+            rt_priority=ns.rt_priority,
         )
         return run_demo(cfg)
     if ns.command == "elbow":
@@ -474,7 +516,9 @@ def _dispatch(ns: argparse.Namespace) -> int:
     if ns.command == "bench" and ns.bench == "console":
         from gulim_console.bench import console as bench_console
 
-        return bench_console.run(ns.clients, ns.duration, ns.json)
+        return bench_console.run(
+            ns.clients, ns.duration, ns.json, ns.browser_priority, ns.rt_priority
+        )
     if ns.command == "bench" and ns.bench == "ik":
         from gulim_console.bench import ik as bench_ik
 

@@ -47,6 +47,9 @@ class DemoConfig:
     """Where the session recording goes; None: no recording."""
     camera: bool = True
     """Render the robot camera (its own process, a few Hz, low priority)."""
+    rt_priority: int = 0
+    """``SCHED_FIFO`` priority of the engine and the bridge processes (0: normal scheduling;
+    see ``stages.realtime``)."""
 
 
 class BusWatch:
@@ -151,9 +154,10 @@ suit, the console only watches); the engine and bridge keep the default."""
 
 
 def _stage_args(cfg: DemoConfig) -> dict[str, tuple[list[str], int]]:
+    rt = ["--rt-priority", str(cfg.rt_priority)] if cfg.rt_priority else []
     stages = {
-        "bridge": (["bridge", "sim"], 0),
-        "engine": (["engine"], 0),
+        "bridge": (["bridge", "sim", *rt], 0),
+        "engine": (["engine", *rt], 0),
         "capture": (["capture", "synthetic"], NICE_BACKGROUND),
     }
     if cfg.console:
@@ -234,6 +238,13 @@ def run_demo(cfg: DemoConfig) -> int:
     """Run the demo; returns the exit status (0 when every stage ran to the end)."""
     if cfg.isolation not in ("process", "thread"):
         raise ConfigError(f"isolation must be 'process' or 'thread', not {cfg.isolation!r}")
+    if cfg.rt_priority:
+        if cfg.isolation != "process":
+            raise ConfigError("--rt-priority needs --isolation process (one priority per process)")
+        from gulim_console.stages import realtime
+
+        if not realtime.permitted(cfg.rt_priority):
+            realtime.enter(cfg.rt_priority)  # raises the explanation, before any stage starts
     if cfg.console:
         _check_port(cfg.host, cfg.port)
     session = open_session(BusConfig(listen=(cfg.endpoint,), mode="router"))

@@ -5,8 +5,15 @@ bridge, console) on free loopback ports, opens one operator tab (it takes the le
 the token) and N supervisor tabs in headless Chromium, and counts in each page the update
 batches its websocket worker hands to the page: every batch is one flushed set of scene/GUI
 updates, so batches per second is the rate at which that tab's view changes. The engine's
-cycle p99 and missed cycles come from ``EngineStatus`` on the bus, once before the tabs
-open and once at the end, so the figures show whether the fan-out reaches the control path.
+cycle p99 and missed cycles come from ``EngineStatus`` on the bus over two windows of the
+same length, one with no tab open and one with all of them, so the figures show whether
+the fan-out reaches the control path.
+
+The operator's tab has a browser of its own. Once the tabs have loaded, the supervisors'
+Chromium is moved to ``SCHED_IDLE`` by default (``--browser-priority idle``): in the ward the
+tabs render on the clinician's and the supervisors' machines, not on the engine's. With
+``normal`` the six software-rendered tabs share this machine's cores with the pipeline,
+which measures the machine more than the console.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from gulim_console.bench.browser import CHROMIUM, CHROMIUM_ARGS
+from gulim_console.bench.latency import cpu_s
 from gulim_console.bus import keys, messages
 from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.errors import GulimError
@@ -43,6 +51,11 @@ _COUNT_BATCHES_JS = """
   };
 })();
 """
+BROWSER_PRIORITIES = ("idle", "normal")
+"""CPU priority of the bench's Chromium. ``idle`` (default): in the ward the tabs run on the
+clinician's and the supervisors' own machines, not beside the engine, so here they get only
+the CPU the pipeline leaves; ``normal``: they share the cores equally with it."""
+_READ_COUNT_JS = "[window.__gulimBatches, performance.now()]"
 SILENCE_S = 5.0
 """Operator-silence limit during the bench: six software-rendered tabs on two cores stall
 a tab's main thread for over a second, which the product's 1 s would call silence."""
@@ -87,12 +100,101 @@ class _EngineWatch:
         self._session.close()
 
 
-def run(clients: int, duration_s: float, json_path: Path | None) -> int:
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (from ``/proc/<pid>/task/<tid>/children``)."""
+    out: list[int] = []
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        for task in Path(f"/proc/{p}/task").glob("*"):
+            with contextlib.suppress(OSError):
+                kids = [int(c) for c in (task / "children").read_text().split()]
+                out.extend(kids)
+                todo.extend(kids)
+    return out
+
+
+def _stage_pids(demo_pid: int) -> dict[str, int]:
+    """The demo's stage processes by name (``python -m gulim_console <stage> ...``)."""
+    out: dict[str, int] = {}
+    for pid in _descendants(demo_pid):
+        with contextlib.suppress(OSError):
+            args = Path(f"/proc/{pid}/cmdline").read_bytes().decode().split("\0")
+            if "gulim_console" in args[:-1]:
+                out[args[args.index("gulim_console") + 1]] = pid
+    return out
+
+
+def _cpu_times(pids: dict[str, int]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for name, pid in pids.items():
+        with contextlib.suppress(OSError):
+            out[name] = cpu_s(pid)
+    return out
+
+
+def _cpu_pct(a: dict[str, float], b: dict[str, float], seconds: float) -> dict[str, float]:
+    """% of one core per stage between two ``_cpu_times`` readings ``seconds`` apart."""
+    return {n: round(100.0 * (b[n] - a[n]) / seconds, 1) for n in a if n in b}
+
+
+def _chromium_pids() -> set[int]:
+    """This process's Chromium processes."""
+    out = set()
+    for pid in _descendants(os.getpid()):
+        with contextlib.suppress(OSError):
+            if Path(f"/proc/{pid}/comm").read_text().startswith("chrom"):
+                out.add(pid)
+    return out
+
+
+def _chromium_to_idle(pids: set[int]) -> int:
+    """Move every thread of Chromium processes ``pids`` to ``SCHED_IDLE``; returns how many.
+
+    After the tabs have loaded (loading six tabs on idle time alone takes minutes). ``nice``
+    would not do: Chromium resets its renderers' nice values itself. Threads created
+    later inherit the policy of the thread that creates them.
+    """
+    moved = 0
+    for pid in pids:
+        try:
+            for task in Path(f"/proc/{pid}/task").iterdir():
+                os.sched_setscheduler(int(task.name), os.SCHED_IDLE, os.sched_param(0))
+                moved += 1
+        except OSError:
+            continue  # gone in the meantime
+    return moved
+
+
+def _take_control(page: Any) -> None:
+    """Enter the operator token in ``page`` and wait until it holds the lease."""
+    page.get_by_text("Take control").first.click(timeout=60_000)
+    page.locator("xpath=//label[normalize-space()='Operator token']/following::input[1]").fill(
+        TOKEN, timeout=60_000
+    )
+    page.get_by_role("button", name="Take control").click(timeout=60_000)
+    page.get_by_text("You are the OPERATOR").wait_for(timeout=60_000)
+
+
+RT_PRIORITY = 20
+"""``SCHED_FIFO`` priority the bench gives the engine and the bridge where the system
+allows it (README, Deployment: how to run a control loop on a shared machine)."""
+
+
+def run(
+    clients: int,
+    duration_s: float,
+    json_path: Path | None,
+    browser_priority: str = "idle",
+    rt_priority: int | None = None,
+) -> int:
     """Run the benchmark; prints the figures and writes them to ``json_path`` if given."""
     from gulim_console.bench.report import emit
 
     if clients < 0 or duration_s <= 0:
         raise GulimError("--clients must be >= 0 and --duration > 0")
+    if browser_priority not in BROWSER_PRIORITIES:
+        raise GulimError(f"--browser-priority must be one of {', '.join(BROWSER_PRIORITIES)}")
     if not CHROMIUM.exists():
         raise GulimError(f"{CHROMIUM} is not installed (apt-get install chromium)")
     try:
@@ -100,11 +202,16 @@ def run(clients: int, duration_s: float, json_path: Path | None) -> int:
     except ImportError as exc:
         raise GulimError("playwright is not installed: pip install -e '.[test]'") from exc
 
+    from gulim_console.stages import realtime
+
+    if rt_priority is None:
+        rt_priority = RT_PRIORITY if realtime.permitted(RT_PRIORITY) else 0
     port, zport = _free_port(), _free_port()
     endpoint = f"tcp/127.0.0.1:{zport}"
     env = dict(os.environ, GULIM_OPERATOR_TOKEN=TOKEN, PYTHONUNBUFFERED="1")
     env["GULIM_OPERATOR_SILENCE_S"] = str(SILENCE_S)
     cmd = [sys.executable, "-m", "gulim_console", "demo", "--port", str(port), "--listen", endpoint]
+    cmd += ["--rt-priority", str(rt_priority)]
     demo = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     watch: _EngineWatch | None = None
     try:
@@ -112,46 +219,73 @@ def run(clients: int, duration_s: float, json_path: Path | None) -> int:
         watch = _EngineWatch(endpoint)
         watch.wait(60.0)
         time.sleep(3.0)  # let the engine's p99 window fill with cycles before any tab opens
+        # The same window with no tab open: what the engine does on this machine anyway.
+        stages = _stage_pids(demo.pid)
+        base_start = watch.wait(1.0)
+        cpu0, t_cpu0 = _cpu_times(stages), time.monotonic()
+        time.sleep(duration_s)
         before = watch.wait(1.0)
+        cpu_before = _cpu_pct(cpu0, _cpu_times(stages), time.monotonic() - t_cpu0)
         with sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            # Two browsers: the clinician's, and one for the supervisors' tabs.
+            op_browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+            sup_browser = None
             try:
                 # Small tabs: software WebGL costs CPU per pixel, and this measures the
                 # fan-out of updates, not Chromium's rasteriser.
                 # (the operator's tab at desktop size: viser folds its panel on small ones).
                 pages = []
+                op_pids: set[int] = set()
                 for i in range(clients + 1):
-                    size = (
-                        {"width": 1440, "height": 900} if i == 0 else {"width": 800, "height": 500}
-                    )
+                    if i == 0:
+                        browser, size = op_browser, {"width": 1440, "height": 900}
+                    else:
+                        if sup_browser is None:
+                            op_pids = _chromium_pids()
+                            sup_browser = p.chromium.launch(
+                                executable_path=str(CHROMIUM), args=CHROMIUM_ARGS
+                            )
+                        browser, size = sup_browser, {"width": 800, "height": 500}
                     context = browser.new_context(viewport=size)  # type: ignore[arg-type]
                     context.add_init_script(_COUNT_BATCHES_JS)
                     page = context.new_page()
                     page.goto(f"http://127.0.0.1:{port}/")
-                    pages.append(page)
-                for i, page in enumerate(pages):
+                    # One at a time: six tabs loading at once on a small machine take
+                    # minutes, and that start-up is not what is measured.
+                    t_open = time.monotonic()
                     try:
-                        page.get_by_text("Supervisor · read-only").wait_for(timeout=120_000)
+                        page.get_by_text("Supervisor · read-only").wait_for(timeout=300_000)
                     except Exception as exc:
                         raise GulimError(f"tab {i} did not show the console: {exc}") from exc
+                    pages.append(page)
+                    if i == 0:
+                        # The operator takes control first, while the browser is not busy.
+                        _take_control(page)
+                    print(
+                        f"tab {i + 1}/{clients + 1} ready after {time.monotonic() - t_open:.0f} s",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                 op = pages[0]
-                op.get_by_text("Take control").first.click()
-                op.locator(
-                    "xpath=//label[normalize-space()='Operator token']/following::input[1]"
-                ).fill(TOKEN)
-                op.get_by_role("button", name="Take control").click()
-                op.get_by_text("You are the OPERATOR").wait_for(timeout=120_000)
-                time.sleep(2.0)  # initial mesh upload is not the steady state
-                start = [int(pg.evaluate("window.__gulimBatches")) for pg in pages]
+                idle = browser_priority == "idle" and clients > 0
+                if idle and _chromium_to_idle(_chromium_pids() - op_pids) == 0:
+                    raise GulimError("found no Chromium process to move to SCHED_IDLE")
+                time.sleep(5.0)  # the last tab's catching up is not the steady state
+                # Each tab's count with its own clock: reading six busy tabs takes seconds.
+                start = [pg.evaluate(_READ_COUNT_JS) for pg in pages]
                 at_start = watch.wait(1.0)
                 t0 = time.monotonic()
+                cpu0 = _cpu_times(stages)
                 time.sleep(duration_s)
-                end = [int(pg.evaluate("window.__gulimBatches")) for pg in pages]
+                cpu_during = _cpu_pct(cpu0, _cpu_times(stages), time.monotonic() - t0)
+                end = [pg.evaluate(_READ_COUNT_JS) for pg in pages]
                 elapsed = time.monotonic() - t0
                 after = watch.wait(1.0)
                 still_operator = op.get_by_text("You are the OPERATOR").count() > 0
             finally:
-                browser.close()
+                op_browser.close()
+                if sup_browser is not None:
+                    sup_browser.close()
     finally:
         if watch is not None:
             watch.close()
@@ -161,12 +295,17 @@ def run(clients: int, duration_s: float, json_path: Path | None) -> int:
                 demo.wait(timeout=15.0)
             except subprocess.TimeoutExpired:
                 demo.kill()
-    hz = [(e - s) / elapsed for s, e in zip(start, end, strict=True)]
+    hz = [1e3 * (e[0] - s[0]) / (e[1] - s[1]) for s, e in zip(start, end, strict=True)]
     if not any(hz):
-        raise GulimError("no update batches counted in any tab")
+        raise GulimError(
+            f"no update batches counted in any tab (start {start}, end {end}; "
+            f"demo exit status {demo.returncode})"
+        )
     # Missed cycles over the measured window only (tab start-up and mesh upload excluded).
     missed = after.missed_cycles - at_start.missed_cycles
     cycles = max(1, after.cycles - at_start.cycles)
+    missed_before = before.missed_cycles - base_start.missed_cycles
+    cycles_before = max(1, before.cycles - base_start.cycles)
     figures = {
         "clients": clients + 1,
         "supervisors": clients,
@@ -178,17 +317,33 @@ def run(clients: int, duration_s: float, json_path: Path | None) -> int:
         "engine_cycle_p99_ms_before_tabs": round(before.cycle_p99_ms, 3),
         "engine_missed_cycles_during": missed,
         "engine_missed_share_during": round(missed / cycles, 5),
+        "engine_missed_cycles_before_tabs": missed_before,
+        "cpu_pct_before_tabs": cpu_before,
+        "cpu_pct_with_tabs": cpu_during,
+        "engine_missed_share_before_tabs": round(missed_before / cycles_before, 5),
         "operator_kept_lease": still_operator,
         "operator_silence_limit_s": SILENCE_S,
+        "browser_priority": browser_priority,
+        "engine_rt_priority": rt_priority,
+        "capture_rate_hz_before_tabs": round(before.capture_rate_hz, 1),
+        "capture_rate_hz_with_tabs": round(after.capture_rate_hz, 1),
     }
     lines = [
         f"tabs: 1 operator + {clients} supervisors, {elapsed:.1f} s measured",
         f"scene updates per tab [Hz]: min {min(hz):.1f}, operator {hz[0]:.1f}, "
         f"all {', '.join(f'{h:.1f}' for h in hz)}",
         f"engine cycle p99: {before.cycle_p99_ms:.2f} ms before the tabs, "
-        f"{after.cycle_p99_ms:.2f} ms with them; missed {missed} of {cycles} cycles "
-        f"({100.0 * missed / cycles:.2f} %)",
-        f"operator kept the lease: {still_operator}",
+        f"{after.cycle_p99_ms:.2f} ms with them",
+        f"engine missed cycles: {100.0 * missed_before / cycles_before:.2f} % before the tabs "
+        f"({missed_before} of {cycles_before}), {100.0 * missed / cycles:.2f} % with them "
+        f"({missed} of {cycles})",
+        f"capture frames at the engine: {before.capture_rate_hz:.0f} Hz before the tabs, "
+        f"{after.capture_rate_hz:.0f} Hz with them",
+        "CPU (% of one core) before / with the tabs: "
+        + ", ".join(f"{n} {cpu_before[n]:.0f} / {cpu_during.get(n, 0.0):.0f}" for n in cpu_before),
+        f"operator kept the lease: {still_operator}; supervisors' Chromium at "
+        f"{browser_priority} priority; engine and bridge "
+        + (f"at SCHED_FIFO {rt_priority}" if rt_priority else "at normal priority"),
     ]
     emit("console", figures, json_path, lines)
     return 0
