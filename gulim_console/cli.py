@@ -134,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=0,
         metavar="N",
-        help="run the engine and the bridge under SCHED_FIFO at priority N (process "
+        help="run capture, engine and bridge under SCHED_FIFO at priority N (process "
         "isolation only; default 0: normal scheduling)",
     )
 
@@ -169,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="HOST",
         help="address --serve-axis listens on (default 127.0.0.1; 0.0.0.0: every interface)",
     )
+    _rt_arg(cs)
     _bus_args(cs)
     cn = csub.add_parser("neuron", help="Axis Neuron's live BVH broadcast (TCP, string format)")
     cn.add_argument("--host", default="127.0.0.1", help="Axis Neuron's address")
@@ -181,12 +182,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="hierarchy exported by the same Axis Neuron (default: built-in 59-bone template)",
     )
     cn.add_argument("--rotation-order", default=None, help="Euler order (default YXZ)")
+    _rt_arg(cn)
     _bus_args(cn)
     cb = csub.add_parser("bvh", help="play a BVH recording at its frame rate")
     cb.add_argument("file", type=Path, metavar="FILE")
     cb.add_argument("--loop", action="store_true", help="start again after the last frame")
     cb.add_argument("--speed", type=float, default=1.0, help="playback speed factor")
     cb.add_argument("--unit-m", type=float, default=None, help="metres per file unit")
+    _rt_arg(cb)
     _bus_args(cb)
 
     e = sub.add_parser("engine", help="gestures → GuLiM → IK → joint targets at 250 Hz")
@@ -309,7 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=None,
         metavar="N",
-        help="SCHED_FIFO priority of the engine and the bridge (default 20 where permitted, "
+        help="SCHED_FIFO priority of capture, engine and bridge (default 20 where permitted, "
         "else 0; 0: normal scheduling)",
     )
     bi = bench_sub.add_parser("ik", help="ArmIK vs TRAC-IK (pytracik): global and tracking")

@@ -48,8 +48,8 @@ class DemoConfig:
     camera: bool = True
     """Render the robot camera (its own process, a few Hz, low priority)."""
     rt_priority: int = 0
-    """``SCHED_FIFO`` priority of the engine and the bridge processes (0: normal scheduling;
-    see ``stages.realtime``)."""
+    """``SCHED_FIFO`` priority of the capture, engine and bridge processes (0: normal
+    scheduling; see ``stages.realtime``)."""
 
 
 class BusWatch:
@@ -158,7 +158,9 @@ def _stage_args(cfg: DemoConfig) -> dict[str, tuple[list[str], int]]:
     stages = {
         "bridge": (["bridge", "sim", *rt], 0),
         "engine": (["engine", *rt], 0),
-        "capture": (["capture", "synthetic"], NICE_BACKGROUND),
+        # Real-time, the capture is not niced: it feeds the loop, and the operator's
+        # browser beside it must not slow its frames (in the bench it halved them).
+        "capture": (["capture", "synthetic", *rt], 0 if rt else NICE_BACKGROUND),
     }
     if cfg.console:
         console = ["console", "--port", str(cfg.port), "--host", cfg.host]

@@ -62,11 +62,12 @@ def test_the_engine_and_every_thread_it_starts_run_under_sched_fifo() -> None:
         proc.wait(timeout=30)
 
 
-def test_demo_gives_the_priority_to_the_engine_and_the_bridge_only() -> None:
+def test_demo_gives_the_priority_to_the_control_path_only() -> None:
     stages = _stage_args(DemoConfig(rt_priority=20))
-    for name, (args, _) in stages.items():
+    for name, (args, nice) in stages.items():
         has_rt = "--rt-priority" in args
-        assert has_rt == (name in ("engine", "bridge")), name
+        assert has_rt == (name in ("capture", "engine", "bridge")), name
+        assert nice == (0 if has_rt else 5) or name == "record", (name, nice)
         if has_rt:
             assert args[args.index("--rt-priority") + 1] == "20"
     assert not any("--rt-priority" in a for a, _ in _stage_args(DemoConfig()).values())

@@ -177,7 +177,7 @@ def _take_control(page: Any) -> None:
 
 
 RT_PRIORITY = 20
-"""``SCHED_FIFO`` priority the bench gives the engine and the bridge where the system
+"""``SCHED_FIFO`` priority the bench gives capture, engine and bridge where the system
 allows it (README, Deployment: how to run a control loop on a shared machine)."""
 
 
@@ -342,7 +342,7 @@ def run(
         "CPU (% of one core) before / with the tabs: "
         + ", ".join(f"{n} {cpu_before[n]:.0f} / {cpu_during.get(n, 0.0):.0f}" for n in cpu_before),
         f"operator kept the lease: {still_operator}; supervisors' Chromium at "
-        f"{browser_priority} priority; engine and bridge "
+        f"{browser_priority} priority; capture, engine and bridge "
         + (f"at SCHED_FIFO {rt_priority}" if rt_priority else "at normal priority"),
     ]
     emit("console", figures, json_path, lines)
