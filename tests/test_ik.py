@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pytest
 
@@ -13,13 +15,18 @@ def ik(request) -> ArmIK:
     return ArmIK(request.param)
 
 
-def test_tracking_small_steps_converges_in_one_or_two_iterations(ik: ArmIK) -> None:
-    rng = np.random.default_rng(3)
+def _random_walk(ik: ArmIK, seed: int, steps: int = 200) -> Iterator[np.ndarray]:
+    """TCP poses along a random joint walk of 5 mrad steps from the posture (reachable)."""
+    rng = np.random.default_rng(seed)
     q = ik.posture.copy()
-    q_sol = q.copy()
-    for _ in range(200):
+    for _ in range(steps):
         q = np.clip(q + rng.normal(0, 0.005, 7), ik.q_min, ik.q_max)
-        T = ik.fk(q)
+        yield ik.fk(q)
+
+
+def test_tracking_small_steps_converges_in_one_or_two_iterations(ik: ArmIK) -> None:
+    q_sol = ik.posture.copy()
+    for T in _random_walk(ik, seed=3):
         r = ik.solve(T, q_sol, "track")
         assert r.ok and r.iterations <= 2
         assert np.linalg.norm(ik.fk(r.q)[:3, 3] - T[:3, 3]) < 1e-4
@@ -119,12 +126,8 @@ def test_solve_does_not_depend_on_earlier_calls(ik: ArmIK) -> None:
 
 def test_tracking_at_tight_tolerance_converges_in_two_iterations(ik: ArmIK) -> None:
     tight = ArmIK(ik.side, config=IKConfig(pos_tol_m=1e-5, rot_tol_rad=1e-5))
-    rng = np.random.default_rng(25)
-    q = ik.posture.copy()
-    q_sol = q.copy()
-    for _ in range(200):
-        q = np.clip(q + rng.normal(0, 0.005, 7), ik.q_min, ik.q_max)
-        T = ik.fk(q)
+    q_sol = ik.posture.copy()
+    for T in _random_walk(ik, seed=25):
         r = tight.solve(T, q_sol, "track")
         assert r.ok and r.iterations <= 2
         dp, dr = _pose_errors(ik, r.q, T)
