@@ -161,6 +161,31 @@ def test_fk_matches_the_bvh_recursion_and_preserves_bone_lengths(seed: int) -> N
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
 
 
+@settings(max_examples=50, deadline=None)
+@given(
+    parents=st.integers(1, 40).flatmap(
+        lambda n: st.tuples(*(st.integers(0, max(i - 1, 0)) for i in range(n)))
+    ),
+    seed=st.integers(0, 2**32 - 1),
+    chain=st.booleans(),
+)
+def test_fk_matches_the_recursion_on_any_tree(
+    parents: tuple[int, ...], seed: int, chain: bool
+) -> None:
+    # Any shape of tree, single bones and deep chains included: FK's pointer jumping must
+    # reach every bone's whole chain, however deep.
+    n = len(parents)
+    par = tuple(range(-1, n - 1)) if chain else (-1, *parents[1:])
+    rng = np.random.default_rng(seed)
+    skel = Skeleton(tuple(f"b{i}" for i in range(n)), par, rng.normal(size=(n, 3)))
+    local_q = _random_unit_quats(rng, n)
+    root = rng.normal(size=3)
+    p, q = world_poses(skel, root, local_q)
+    p_ref, q_ref = _naive_fk(skel, root, local_q)
+    np.testing.assert_allclose(p, p_ref, atol=1e-10)
+    np.testing.assert_allclose(q, q_ref, atol=1e-12)
+
+
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_root_motion_translates_every_bone(seed: int) -> None:

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gulim_console.errors import CaptureError
 from gulim_console.math.quat import F64
@@ -54,7 +55,9 @@ class Skeleton:
     parents: tuple[int, ...]
     offsets_m: F64
     _index: dict[str, int] = field(init=False, repr=False, compare=False)
-    _levels: tuple[tuple[F64, F64], ...] = field(init=False, repr=False, compare=False)
+    _jumps: tuple[NDArray[np.intp], ...] = field(init=False, repr=False, compare=False)
+    _ancestors: F64 = field(init=False, repr=False, compare=False)
+    _child_parents: NDArray[np.intp] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -74,15 +77,28 @@ class Skeleton:
         offsets.flags.writeable = False
         object.__setattr__(self, "offsets_m", offsets)
         object.__setattr__(self, "_index", {name: i for i, name in enumerate(self.names)})
-        # Bones grouped by depth: one vectorised FK step per level instead of per bone.
-        depth = [0] * n
+        # FK by pointer jumping: after round k each bone holds the product of its
+        # 2**k nearest rotations up the chain, so depth d needs ceil(log2(d + 1)) rounds
+        # of whole-skeleton products instead of one small product per level. Index n is
+        # an identity sentinel above the root.
+        up = np.array([n, *self.parents[1:]], dtype=np.intp)
+        up = np.append(up, n)
+        jumps = []
+        while (up[:n] != n).any():
+            jumps.append(up.copy())
+            up = up[up]
+        object.__setattr__(self, "_jumps", tuple(jumps))
+        # Positions: p_i = p_root + sum over the chain root..i (root excluded) of each
+        # bone's offset rotated by its parent; _ancestors[i, j - 1] = 1 for j on it.
+        anc = np.zeros((n, n - 1))
         for i in range(1, n):
-            depth[i] = depth[self.parents[i]] + 1
-        levels = []
-        for d in range(1, max(depth) + 1):
-            idx = np.array([i for i in range(n) if depth[i] == d], dtype=np.intp)
-            levels.append((idx, np.array([self.parents[i] for i in idx], dtype=np.intp)))
-        object.__setattr__(self, "_levels", tuple(levels))
+            j = i
+            while j > 0:
+                anc[i, j - 1] = 1.0
+                j = self.parents[j]
+        anc.flags.writeable = False
+        object.__setattr__(self, "_ancestors", anc)
+        object.__setattr__(self, "_child_parents", np.array(self.parents[1:], dtype=np.intp))
 
     def __len__(self) -> int:
         return len(self.names)
@@ -205,39 +221,46 @@ def world_poses_translated(skel: Skeleton, local_p_m: F64, local_q_wxyz: F64) ->
 def _fk(skel: Skeleton, root_world_p: F64, local_p: F64, local_q: F64) -> tuple[F64, F64]:
     # local_p is (n, 3) (the template offsets) or (..., n, 3) (per frame); row 0 unused.
     n = len(skel)
-    if not np.all(np.isfinite(local_q)):
+    if not np.isfinite(local_q).all():
         raise CaptureError("FK input contains NaN or infinite values")
-    norms = np.linalg.norm(local_q, axis=-1, keepdims=True)
-    if np.any(norms < 1e-9):
+    norms_sq = np.einsum("...i,...i->...", local_q, local_q)
+    if (norms_sq < 1e-18).any():
         raise CaptureError("FK input contains a zero quaternion")
-    local_q = local_q / norms
-    batch = np.broadcast_shapes(root_world_p.shape[:-1], local_q.shape[:-2], local_p.shape[:-2])
-    q_world = np.empty((*batch, n, 4))
-    p_world = np.empty((*batch, n, 3))
-    q_world[..., 0, :] = local_q[..., 0, :]
-    for idx, par in skel._levels:
-        q_world[..., idx, :] = _qmul(q_world[..., par, :], local_q[..., idx, :])
-    # One batched quaternion -> matrix conversion, then positions level by level.
+    acc = np.empty((*local_q.shape[:-2], n + 1, 4))
+    acc[..., :n, :] = local_q / np.sqrt(norms_sq)[..., None]
+    acc[..., n, :] = (1.0, 0.0, 0.0, 0.0)
+    for up in skel._jumps:
+        acc = _qmul(acc[..., up, :], acc)
+    q_world = acc[..., :n, :]
     R_world = _qmat(q_world)
-    p_world[..., 0, :] = root_world_p
-    for idx, par in skel._levels:
-        p_world[..., idx, :] = p_world[..., par, :] + np.einsum(
-            "...ij,...j->...i", R_world[..., par, :, :], local_p[..., idx, :]
-        )
+    arms = (R_world[..., skel._child_parents, :, :] @ local_p[..., 1:, :, None])[..., 0]
+    p_world = skel._ancestors @ arms + root_world_p[..., None, :]
     return p_world, q_world
 
 
+def _hamilton_matrix() -> F64:
+    """H with ``(a ⊗ b)_i = sum_jk a_j b_k H[4 j + k, i]``: a batched product is then one
+    outer product and one matmul, cheaper than sixteen sliced multiplies at FK's sizes."""
+    terms = (
+        (0, 0, 0, 1), (0, 1, 1, -1), (0, 2, 2, -1), (0, 3, 3, -1),
+        (1, 0, 1, 1), (1, 1, 0, 1), (1, 2, 3, 1), (1, 3, 2, -1),
+        (2, 0, 2, 1), (2, 1, 3, -1), (2, 2, 0, 1), (2, 3, 1, 1),
+        (3, 0, 3, 1), (3, 1, 2, 1), (3, 2, 1, -1), (3, 3, 0, 1),
+    )  # fmt: skip
+    H = np.zeros((16, 4))
+    for i, j, k, sign in terms:
+        H[4 * j + k, i] = sign
+    H.flags.writeable = False
+    return H
+
+
+_HAMILTON = _hamilton_matrix()
+
+
 def _qmul(a: F64, b: F64) -> F64:
-    """Batched Hamilton product ``a ⊗ b`` (..., 4): quat.multiply without moveaxis/stack,
-    which cost more than the arithmetic at FK's sizes (tens of bones)."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
+    """Batched Hamilton product ``a ⊗ b`` of same-shape (..., 4) arrays."""
+    outer = a[..., :, None] * b[..., None, :]
+    return outer.reshape(*a.shape[:-1], 16) @ _HAMILTON
 
 
 def _qmat(q: F64) -> F64:

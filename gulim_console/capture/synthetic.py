@@ -56,7 +56,9 @@ those bytes with the live client's decoder, so nothing downstream can tell it fr
 
 from __future__ import annotations
 
+import functools
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import Literal, NamedTuple
@@ -381,21 +383,13 @@ def solve_arm(
         Local rotations (wxyz) of ``*Arm``, ``*ForeArm`` and ``*Hand``. If the wrist is out
         of reach the arm stretches towards it (the hand then misses the target).
     """
-    prefix = "Right" if side == "r" else "Left"
-    i_sh = skel.index(prefix + "Shoulder")
-    i_arm = skel.index(prefix + "Arm")
-    i_fa = skel.index(prefix + "ForeArm")
-    i_hand = skel.index(prefix + "Hand")
-    q_sh = q_world[i_sh]
-    S = p_world[i_sh] + quat.rotate(q_sh, skel.offsets_m[i_arm])
-    L1 = float(np.linalg.norm(skel.offsets_m[i_fa]))
-    L2 = float(np.linalg.norm(skel.offsets_m[i_hand]))
-    b = skel.offsets_m[i_fa] / L1  # bone direction, shared by upper arm and forearm
-    hinge = np.array([0.0, 1.0, 0.0]) if side == "r" else np.array([0.0, -1.0, 0.0])
-    flex = _cross3(hinge, b)  # where the forearm swings when the elbow flexes
+    c = _arm_constants(skel, side)
+    q_sh = q_world[c.i_shoulder]
+    S = p_world[c.i_shoulder] + quat.rotate(q_sh, skel.offsets_m[c.i_arm])
+    L1, L2, b, hinge = c.upper_m, c.fore_m, c.bone_dir, c.hinge
 
     to_wrist = np.asarray(p_wrist_wanted, dtype=float) - S
-    d_raw = float(np.linalg.norm(to_wrist))
+    d_raw = _norm3(to_wrist)
     u = to_wrist / d_raw if d_raw > 1e-9 else quat.rotate(q_sh, b)
     d = min(max(d_raw, abs(L1 - L2) + 1e-6), (L1 + L2) * (1.0 - 1e-9))
     a = (L1 * L1 - L2 * L2 + d * d) / (2.0 * d)
@@ -405,13 +399,12 @@ def solve_arm(
     u1 = (E - S) / L1
     u2 = (S + d * u - E) / L2
     z_w = u2 - float(np.dot(u2, u1)) * u1
-    z_norm = float(np.linalg.norm(z_w))
+    z_norm = _norm3(z_w)
     z_w = z_w / z_norm if z_norm > 1e-9 else _perpendicular(-n, u1)
-    phi = float(np.arctan2(np.linalg.norm(_cross3(u1, u2)), np.dot(u1, u2)))
+    phi = math.atan2(_norm3(_cross3(u1, u2)), float(np.dot(u1, u2)))
 
-    M_local = np.column_stack([b, flex, _cross3(b, flex)])
     M_world = np.column_stack([u1, z_w, _cross3(u1, z_w)])
-    q_arm_world = quat.from_matrix(M_world @ M_local.T)
+    q_arm_world = quat.from_matrix(M_world @ c.bone_frame_t)
     q_arm_local = quat.multiply(quat.inverse(q_sh), q_arm_world)
     q_hinge = quat.from_axis_angle(hinge, phi)
 
@@ -419,12 +412,51 @@ def solve_arm(
     rem = quat.multiply(
         quat.inverse(quat.multiply(q_arm_world, q_hinge)), quat.normalize(q_hand_wanted)
     )
-    b_hand = skel.offsets_m[i_hand] / L2
+    b_hand = c.hand_dir
     twist = np.concatenate([[rem[0]], float(np.dot(rem[1:], b_hand)) * b_hand])
-    tn = float(np.linalg.norm(twist))
+    tn = float(np.sqrt(twist @ twist))
     twist = twist / tn if tn > 1e-9 else quat.IDENTITY.copy()
     swing = quat.multiply(quat.inverse(twist), rem)
     return q_arm_local, quat.multiply(q_hinge, twist), quat.canonical(quat.normalize(swing))
+
+
+class _ArmConstants(NamedTuple):
+    i_shoulder: int
+    i_arm: int
+    upper_m: float
+    fore_m: float
+    bone_dir: F64  # shared by upper arm and forearm
+    hinge: F64
+    bone_frame_t: F64  # (bone, flex, bone × flex) as rows
+    hand_dir: F64
+
+
+@functools.cache
+def _arm_constants(skel: Skeleton, side: Side) -> _ArmConstants:
+    """What :func:`solve_arm` needs of the template, once per skeleton and side."""
+    prefix = "Right" if side == "r" else "Left"
+    i_fa = skel.index(prefix + "ForeArm")
+    i_hand = skel.index(prefix + "Hand")
+    L1 = float(np.linalg.norm(skel.offsets_m[i_fa]))
+    L2 = float(np.linalg.norm(skel.offsets_m[i_hand]))
+    b = skel.offsets_m[i_fa] / L1
+    hinge = np.array([0.0, 1.0, 0.0]) if side == "r" else np.array([0.0, -1.0, 0.0])
+    flex = _cross3(hinge, b)  # where the forearm swings when the elbow flexes
+    return _ArmConstants(
+        i_shoulder=skel.index(prefix + "Shoulder"),
+        i_arm=skel.index(prefix + "Arm"),
+        upper_m=L1,
+        fore_m=L2,
+        bone_dir=b,
+        hinge=hinge,
+        bone_frame_t=np.array([b, flex, _cross3(b, flex)]),
+        hand_dir=skel.offsets_m[i_hand] / L2,
+    )
+
+
+def _norm3(v: F64) -> float:
+    """Length of a 3-vector (np.linalg.norm's generality costs more than the math)."""
+    return math.sqrt(float(v @ v))
 
 
 def _cross3(a: F64, b: F64) -> F64:
@@ -437,7 +469,7 @@ def _cross3(a: F64, b: F64) -> F64:
 def _perpendicular(v: F64, axis: F64) -> F64:
     """Unit part of ``v`` perpendicular to unit ``axis`` (any perpendicular if parallel)."""
     w = v - float(np.dot(v, axis)) * axis
-    nw = float(np.linalg.norm(w))
+    nw = _norm3(w)
     if nw < 1e-9:
         helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         w = np.cross(axis, helper)

@@ -7,6 +7,8 @@ wxyz already; pinocchio uses xyzw and is converted where it is called).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -71,21 +73,34 @@ def conjugate(q: F64) -> F64:
 def inverse(q: F64) -> F64:
     """True inverse ``q⁻¹ = q* / |q|²`` (the paper's conjugate holds for unit ``q`` only)."""
     q = np.asarray(q, dtype=float)
+    if q.shape == (4,):
+        w, x, y, z = q.tolist()
+        n2 = w * w + x * x + y * y + z * z
+        return np.array([w / n2, -x / n2, -y / n2, -z / n2])
     return conjugate(q) / np.sum(q * q, axis=-1, keepdims=True)
 
 
 def canonical(q: F64) -> F64:
     """The representative of ``±q`` with ``w >= 0`` (same rotation)."""
     q = np.asarray(q, dtype=float)
+    if q.ndim == 1:
+        return -q if q[0] < 0.0 else q.copy()
     return np.where(q[..., :1] < 0.0, -q, q)
 
 
 def from_axis_angle(axis: F64, angle_rad: float) -> F64:
-    """Rotation of ``angle_rad`` [rad] about ``axis`` (any non-zero length)."""
-    axis = np.asarray(axis, dtype=float)
-    axis = axis / np.linalg.norm(axis)
-    h = 0.5 * angle_rad
-    return np.concatenate([[np.cos(h)], np.sin(h) * axis])
+    """Rotation of ``angle_rad`` [rad] about ``axis``, shape (3,), of any non-zero length.
+
+    Raises:
+        ValueError: if the axis is zero or not finite.
+    """
+    x, y, z = np.asarray(axis, dtype=float).tolist()
+    n = math.sqrt(x * x + y * y + z * z)
+    if not n > 0.0:
+        raise ValueError(f"rotation axis is zero or not finite: {axis}")
+    h = 0.5 * float(angle_rad)
+    k = math.sin(h) / n
+    return np.array([math.cos(h), k * x, k * y, k * z])
 
 
 def to_matrix(q: F64) -> F64:
@@ -145,6 +160,18 @@ def rotate(q: F64, v: F64) -> F64:
     """Rotate vector(s) ``v`` (..., 3) by unit quaternion(s) ``q`` (..., 4)."""
     q = np.asarray(q, dtype=float)
     v = np.asarray(v, dtype=float)
+    if q.shape == (4,) and v.shape == (3,):
+        # One vector by one rotation, the loops' case: np.cross costs ~10 µs a call.
+        w, ux, uy, uz = q.tolist()
+        vx, vy, vz = v.tolist()
+        tx, ty, tz = 2.0 * (uy * vz - uz * vy), 2.0 * (uz * vx - ux * vz), 2.0 * (ux * vy - uy * vx)
+        return np.array(
+            [
+                vx + w * tx + (uy * tz - uz * ty),
+                vy + w * ty + (uz * tx - ux * tz),
+                vz + w * tz + (ux * ty - uy * tx),
+            ]
+        )
     u = q[..., 1:]
     w = q[..., :1]
     t = 2.0 * np.cross(u, v)
