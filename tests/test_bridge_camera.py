@@ -74,6 +74,20 @@ def test_frames_are_jpegs_of_the_requested_size_with_content(frames) -> None:
     assert msg.render_ms > 0
 
 
+def test_the_image_is_the_view_from_the_robots_head(frames) -> None:
+    # From (0.12, 0, 0.95) down at the table: the table fills the middle, the haze
+    # the top rows, and little is dark (the grippers, the shadows). A camera left at
+    # the world origin (its pose never computed) saw mostly black.
+    img = _decode(frames["start"][-1].jpeg)
+    dark = float((img.max(axis=2) < 60.0).mean())
+    assert dark < 0.2, f"{dark:.0%} of the image is dark"
+    top = img[:10].mean(axis=(0, 1))
+    assert top.min() > 150.0 and top[2] >= top[0], f"top rows are not the sky: {top}"
+    table_rgb = np.array([0.72, 0.62, 0.48]) * 255
+    tableish = np.abs(img - table_rgb).max(axis=2) < 60.0
+    assert float(tableish.mean()) > 0.05, "no table in view"
+
+
 def test_the_image_follows_the_robot_state(frames) -> None:
     before = _decode(frames["start"][-1].jpeg)
     after = _decode(frames["moved"][-1].jpeg)

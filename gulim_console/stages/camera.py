@@ -1,6 +1,6 @@
 """Camera stage: the robot camera ("onsite vision") rendered offscreen, published as JPEG.
 
-Rendering on the CPU is expensive (tens of ms per 320×240 frame with Mesa), so it runs in
+Rendering on the CPU is expensive (about 40 ms of CPU per 320×240 frame with Mesa), so it runs in
 its own process (``gulim camera``), never in the physics or control loop: it follows the
 bridge's ``RobotState`` on the bus (arm joints, gripper widths, block pose), poses its own
 copy of the experiment scene kinematically and renders at ``rate_hz`` (default 2 Hz).
@@ -43,6 +43,10 @@ class CameraStageConfig:
     width: int = 320
     height: int = 240
     jpeg_quality: int = 80
+    shadow_map_px: int = 1024
+    """Shadow map side [px]. MuJoCo's default 4096 costs 2.7x the CPU of the whole
+    render (110 against 41 ms a 320×240 frame on the 2-core dev machine) for no visible
+    difference at this size."""
     camera: str = experiment_scene.CAMERA_NAME
     scene: Path | None = None
     """MJCF scene; default the experiment scene."""
@@ -68,6 +72,7 @@ class CameraRenderer:
             m, mujoco.mjtObj.mjOBJ_JOINT, f"{experiment_scene.BLOCK_NAME}_joint"
         )
         self._block_adr = int(m.jnt_qposadr[jid]) if jid >= 0 else -1
+        m.vis.quality.shadowsize = cfg.shadow_map_px
         self._renderer = mujoco.Renderer(m, cfg.height, cfg.width)
 
     def pose(self, st: messages.RobotState) -> None:
@@ -83,6 +88,7 @@ class CameraRenderer:
             d.qpos[self._block_adr : self._block_adr + 3] = st.block_p_m
             d.qpos[self._block_adr + 3 : self._block_adr + 7] = st.block_q_wxyz
         mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_camlight(self.model, d)  # camera poses: mj_kinematics leaves them unset
 
     def render_jpeg(self) -> bytes:
         """JPEG bytes of the camera's current view."""
@@ -104,24 +110,32 @@ class CameraStage:
         self.renderer = CameraRenderer(cfg)
         self.frames = 0
         self._latest: messages.RobotState | None = None
+        self._latest_payload: bytes | None = None
         self._lock = threading.Lock()
         self._pub = session.declare_publisher(keys.ROBOT_CAMERA)
         self._sub = session.declare_subscriber(keys.ROBOT_STATE, self._on_state)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
-        try:
-            st = messages.decode(sample.payload.to_bytes(), messages.RobotState)
-        except MessageError as exc:
-            log.warning("camera: dropped robot state: %s", exc)
-            return
+        # Kept raw: the state arrives at 250 Hz, a frame needs it at rate_hz.
+        payload = sample.payload.to_bytes()
         with self._lock:
-            self._latest = st
+            self._latest_payload = payload
+
+    def _take_state(self) -> messages.RobotState | None:
+        """The newest well-formed state (a malformed one is dropped with a warning)."""
+        with self._lock:
+            payload, self._latest_payload = self._latest_payload, None
+        if payload is not None:
+            try:
+                self._latest = messages.decode(payload, messages.RobotState)
+            except MessageError as exc:
+                log.warning("camera: dropped robot state: %s", exc)
+        return self._latest
 
     def tick(self) -> messages.CameraImage:
         """Render and publish one frame of the latest state."""
         t0 = time.perf_counter()
-        with self._lock:
-            st = self._latest
+        st = self._take_state()
         if st is not None:
             self.renderer.pose(st)
         jpeg = self.renderer.render_jpeg()
