@@ -223,9 +223,6 @@ def step(
     t_last, dropped = state.t_last_input_s, state.dropped_inputs
     q_from, t_goal, period = state.q_goal_from_rad, state.t_goal_s, state.frame_period_s
     flags = SafetyCode.NONE
-    # Where the arm stops if told to hold now: a release or a halt freezes there, so the
-    # arm brakes to rest instead of coming back to where the release happened.
-    q_rest = safety.stopping_point(sstate, cfg.safety, ik)
     if hand is not None and not _finite_hand(hand):
         hand, dropped = None, dropped + 1
         flags |= SafetyCode.NON_FINITE_INPUT
@@ -240,6 +237,9 @@ def step(
         causes |= SafetyCode.STALE_INPUT_HALT
     latched |= causes
     if m.engaged and causes:
+        # Where the arm stops if told to hold now: a release or a halt freezes there, so
+        # the arm brakes to rest instead of coming back to where the release happened.
+        q_rest = safety.stopping_point(sstate, cfg.safety, ik)
         p, qw = se3.to_pose(ik.fk(q_rest))
         m = _release(m, p, qw)
         q_goal, q_from, since, psi_offset = q_rest, None, None, None
@@ -256,17 +256,19 @@ def step(
         clutch = g.clutch_engaged and not latched and not causes
         was_engaged = m.engaged
         if not clutch and cfg.mode != mode:
-            p, qw = se3.to_pose(ik.fk(q_rest))
+            p, qw = se3.to_pose(ik.fk(safety.stopping_point(sstate, cfg.safety, ik)))
             mode, m = cfg.mode, _start_mapping(cfg.mode, p, qw)
             was_engaged = False
         if was_engaged and not clutch:
             # Freeze where the arm is commanded, not at an unreachable goal.
+            q_rest = safety.stopping_point(sstate, cfg.safety, ik)
             p, qw = se3.to_pose(ik.fk(q_rest))
             m = _release(m, p, qw)
             q_goal, q_from = q_rest, None
         elif clutch and not was_engaged and isinstance(m, gulim.GulimArm):
             # Engage from where the arm really is (after a braked halt it may have moved
             # a little past the frozen target): engaging never moves the robot.
+            q_rest = safety.stopping_point(sstate, cfg.safety, ik)
             p, qw = se3.to_pose(ik.fk(q_rest))
             m = gulim.hold_at(m, p, qw)
             q_goal, q_from = q_rest, None

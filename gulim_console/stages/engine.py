@@ -18,7 +18,6 @@ import logging
 import math
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -59,6 +58,10 @@ class EngineConfig:
     lock_mode: bool = False
     """Keep ``teleop.mode`` whatever ``TeleopSettings`` say (a remapped replay compares one
     mapping on recorded motion; thresholds and forces still follow the settings)."""
+
+
+_CYCLE_WINDOW = 2500
+"""Cycles in the engine's p99 window (10 s at 250 Hz)."""
 
 
 class _Latest:
@@ -144,7 +147,8 @@ class EngineStage:
         self._pub_status = session.declare_publisher(keys.ENGINE_STATUS)
         self.targets_sent = 0
         self.bad_frames = 0
-        self.cycle_ms: deque[float] = deque(maxlen=2500)
+        self._cycle_ms = np.zeros(_CYCLE_WINDOW)  # ring buffer of the last cycles' work
+        self._cycles_timed = 0
         self.rate: Rate | None = None
         self.resyncs = 0
 
@@ -291,8 +295,19 @@ class EngineStage:
                     (t_s - t_robot_s) * 1e3,
                 )
                 self._publish_status(seq, arms, cfg, t_s, rate, extra)
-            self.cycle_ms.append((time.perf_counter() - t_start) * 1e3)
+            self._cycle_ms[self._cycles_timed % _CYCLE_WINDOW] = (
+                time.perf_counter() - t_start
+            ) * 1e3
+            self._cycles_timed += 1
             rate.sleep(self.frame_arrived if self.cfg.frame_triggered else None)
+
+    def cycle_p99_ms(self) -> float:
+        """99th percentile of the last cycles' work [ms] (the order statistic; 0: none)."""
+        window = self._cycle_ms[: min(self._cycles_timed, _CYCLE_WINDOW)]
+        if not len(window):
+            return 0.0
+        k = int(0.99 * (len(window) - 1))
+        return float(np.partition(window, k)[k])
 
     def _resync(
         self,
@@ -332,7 +347,7 @@ class EngineStage:
         rate: Rate,
         extra: _EngineExtra,
     ) -> None:
-        p99 = float(np.percentile(self.cycle_ms, 99)) if self.cycle_ms else 0.0
+        p99 = self.cycle_p99_ms()
         times = [arms[s].times for s in SIDES]
         status = messages.EngineStatus(
             seq=seq,
