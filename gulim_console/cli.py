@@ -315,6 +315,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="SCHED_FIFO priority of capture, engine and bridge (default 20 where permitted, "
         "else 0; 0: normal scheduling)",
     )
+    bco.add_argument(
+        "--supervisors",
+        choices=("browser", "socket"),
+        default="browser",
+        help="supervisors as Chromium tabs (default) or as websocket clients that count "
+        "the same updates without drawing them (the console's fan-out without the browsers)",
+    )
     bi = bench_sub.add_parser("ik", help="ArmIK vs TRAC-IK (pytracik): global and tracking")
     bi.add_argument("--json", type=Path, default=None, metavar="FILE")
     bi.add_argument("--n", type=int, default=1000, help="random reachable poses per test")
@@ -520,7 +527,7 @@ def _dispatch(ns: argparse.Namespace) -> int:
         from gulim_console.bench import console as bench_console
 
         return bench_console.run(
-            ns.clients, ns.duration, ns.json, ns.browser_priority, ns.rt_priority
+            ns.clients, ns.duration, ns.json, ns.browser_priority, ns.rt_priority, ns.supervisors
         )
     if ns.command == "bench" and ns.bench == "ik":
         from gulim_console.bench import ik as bench_ik

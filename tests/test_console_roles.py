@@ -355,3 +355,26 @@ def test_a_silent_operator_tab_engages_the_estop(
                 browser.close()
     finally:
         estops.close()
+
+
+@pytest.mark.e2e
+def test_a_supervisor_without_a_browser_gets_the_scene_as_it_moves(stages) -> None:
+    # The fan-out bench's socket supervisors (`gulim bench console --supervisors socket`)
+    # count what a tab's worker would: the first batch carries the whole scene, then the
+    # skeleton moves with the 30 Hz capture and every change arrives as a batch.
+    from gulim_console.bench.console import _SocketSupervisor
+
+    app, _ = stages
+    sup = _SocketSupervisor(app.cfg.port)
+    try:
+        deadline = time.monotonic() + 20.0
+        while sup.bytes < 100_000 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert sup.bytes >= 100_000, f"no scene after 20 s ({sup.bytes} B)"
+        n0, t0 = sup.count()
+        time.sleep(3.0)
+        n1, t1 = sup.count()
+        assert (t1 - t0) / 1e3 >= 3.0
+        assert n1 - n0 >= 15, f"{n1 - n0:.0f} batches in 3 s while the skeleton moved"
+    finally:
+        sup.close()

@@ -14,6 +14,12 @@ Chromium is moved to ``SCHED_IDLE`` by default (``--browser-priority idle``): in
 tabs render on the clinician's and the supervisors' machines, not on the engine's. With
 ``normal`` the six software-rendered tabs share this machine's cores with the pipeline,
 which measures the machine more than the console.
+
+``--supervisors socket`` replaces the supervisors' Chromium by plain websocket clients that
+speak viser's protocol and count the same batches without drawing them: the console's
+fan-out measured apart from the browsers' rendering, which on a small machine is the
+bottleneck (one software-rendered tab takes about a core). The operator's tab stays a
+real Chromium tab.
 """
 
 from __future__ import annotations
@@ -148,6 +154,45 @@ def _chromium_pids() -> set[int]:
     return out
 
 
+SUPERVISOR_KINDS = ("browser", "socket")
+"""What a supervisor is in the bench: a Chromium tab (default) or a websocket client."""
+
+
+class _SocketSupervisor:
+    """A supervisor without a browser: viser's websocket, read on a thread, one count per
+    message batch (as a tab's worker posts them), against this process's clock."""
+
+    def __init__(self, port: int) -> None:
+        import threading
+
+        import viser
+        from websockets.sync.client import connect
+
+        self._ws = connect(
+            f"ws://127.0.0.1:{port}",
+            subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+            max_size=None,  # the first batch carries every mesh
+        )
+        self.batches = 0
+        self.bytes = 0
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        with contextlib.suppress(Exception):  # closed at the end of the bench
+            for frame in self._ws:
+                self.batches += 1
+                self.bytes += len(frame)
+
+    def count(self) -> list[float]:
+        """``[batches so far, now in ms]``, like ``_READ_COUNT_JS`` in a tab."""
+        return [float(self.batches), time.monotonic() * 1e3]
+
+    def close(self) -> None:
+        self._ws.close()
+        self._thread.join(timeout=5.0)
+
+
 def _chromium_to_idle(pids: set[int]) -> int:
     """Move every thread of Chromium processes ``pids`` to ``SCHED_IDLE``; returns how many.
 
@@ -187,12 +232,20 @@ def run(
     json_path: Path | None,
     browser_priority: str = "idle",
     rt_priority: int | None = None,
+    supervisors: str = "browser",
 ) -> int:
     """Run the benchmark; prints the figures and writes them to ``json_path`` if given."""
     from gulim_console.bench.report import emit
 
     if clients < 0 or duration_s <= 0:
         raise GulimError("--clients must be >= 0 and --duration > 0")
+    if supervisors not in SUPERVISOR_KINDS:
+        raise GulimError(f"--supervisors must be one of {', '.join(SUPERVISOR_KINDS)}")
+    if supervisors == "socket":
+        try:
+            import websockets  # noqa: F401
+        except ImportError as exc:
+            raise GulimError("websockets is not installed: pip install -e '.[test]'") from exc
     if browser_priority not in BROWSER_PRIORITIES:
         raise GulimError(f"--browser-priority must be one of {', '.join(BROWSER_PRIORITIES)}")
     if not CHROMIUM.exists():
@@ -235,8 +288,10 @@ def run(
                 # fan-out of updates, not Chromium's rasteriser.
                 # (the operator's tab at desktop size: viser folds its panel on small ones).
                 pages = []
+                sockets: list[_SocketSupervisor] = []
                 op_pids: set[int] = set()
-                for i in range(clients + 1):
+                tabs = clients + 1 if supervisors == "browser" else 1
+                for i in range(tabs):
                     if i == 0:
                         browser, size = op_browser, {"width": 1440, "height": 900}
                     else:
@@ -262,27 +317,33 @@ def run(
                         # The operator takes control first, while the browser is not busy.
                         _take_control(page)
                     print(
-                        f"tab {i + 1}/{clients + 1} ready after {time.monotonic() - t_open:.0f} s",
+                        f"tab {i + 1}/{tabs} ready after {time.monotonic() - t_open:.0f} s",
                         file=sys.stderr,
                         flush=True,
                     )
                 op = pages[0]
-                idle = browser_priority == "idle" and clients > 0
+                if supervisors == "socket":
+                    sockets = [_SocketSupervisor(port) for _ in range(clients)]
+                idle = browser_priority == "idle" and clients > 0 and supervisors == "browser"
                 if idle and _chromium_to_idle(_chromium_pids() - op_pids) == 0:
                     raise GulimError("found no Chromium process to move to SCHED_IDLE")
                 time.sleep(5.0)  # the last tab's catching up is not the steady state
                 # Each tab's count with its own clock: reading six busy tabs takes seconds.
                 start = [pg.evaluate(_READ_COUNT_JS) for pg in pages]
+                start += [ws.count() for ws in sockets]
                 at_start = watch.wait(1.0)
                 t0 = time.monotonic()
                 cpu0 = _cpu_times(stages)
                 time.sleep(duration_s)
                 cpu_during = _cpu_pct(cpu0, _cpu_times(stages), time.monotonic() - t0)
                 end = [pg.evaluate(_READ_COUNT_JS) for pg in pages]
+                end += [ws.count() for ws in sockets]
                 elapsed = time.monotonic() - t0
                 after = watch.wait(1.0)
                 still_operator = op.get_by_text("You are the OPERATOR").count() > 0
             finally:
+                for ws in sockets:
+                    ws.close()
                 op_browser.close()
                 if sup_browser is not None:
                     sup_browser.close()
@@ -324,12 +385,13 @@ def run(
         "operator_kept_lease": still_operator,
         "operator_silence_limit_s": SILENCE_S,
         "browser_priority": browser_priority,
+        "supervisor_kind": supervisors,
         "engine_rt_priority": rt_priority,
         "capture_rate_hz_before_tabs": round(before.capture_rate_hz, 1),
         "capture_rate_hz_with_tabs": round(after.capture_rate_hz, 1),
     }
     lines = [
-        f"tabs: 1 operator + {clients} supervisors, {elapsed:.1f} s measured",
+        f"tabs: 1 operator + {clients} supervisors ({supervisors}), {elapsed:.1f} s measured",
         f"scene updates per tab [Hz]: min {min(hz):.1f}, operator {hz[0]:.1f}, "
         f"all {', '.join(f'{h:.1f}' for h in hz)}",
         f"engine cycle p99: {before.cycle_p99_ms:.2f} ms before the tabs, "
@@ -341,8 +403,13 @@ def run(
         f"{after.capture_rate_hz:.0f} Hz with them",
         "CPU (% of one core) before / with the tabs: "
         + ", ".join(f"{n} {cpu_before[n]:.0f} / {cpu_during.get(n, 0.0):.0f}" for n in cpu_before),
-        f"operator kept the lease: {still_operator}; supervisors' Chromium at "
-        f"{browser_priority} priority; capture, engine and bridge "
+        f"operator kept the lease: {still_operator}; supervisors: "
+        + (
+            f"Chromium tabs at {browser_priority} priority"
+            if supervisors == "browser"
+            else "websocket clients (no browser)"
+        )
+        + "; capture, engine and bridge "
         + (f"at SCHED_FIFO {rt_priority}" if rt_priority else "at normal priority"),
     ]
     emit("console", figures, json_path, lines)
