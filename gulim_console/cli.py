@@ -331,6 +331,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bl.add_argument("--duration", type=float, default=30.0, metavar="S", help="measure S s")
     bl.add_argument("--json", type=Path, default=None, metavar="FILE")
+    bl.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run every process of the bench under SCHED_FIFO N, as deployed "
+        "(default 0: normal scheduling)",
+    )
 
     m = sub.add_parser("model", help="the YuMi model in robots/yumi")
     msub = m.add_subparsers(dest="action", required=True, parser_class=_Parser)
@@ -536,7 +544,7 @@ def _dispatch(ns: argparse.Namespace) -> int:
     if ns.command == "bench" and ns.bench == "latency":
         from gulim_console.bench import latency as bench_latency
 
-        return bench_latency.main(ns.duration, ns.json)
+        return bench_latency.main(ns.duration, ns.json, ns.rt_priority)
     if ns.command == "bench":
         raise GulimError(f"benchmark {ns.bench!r} is not wired")  # each bench adds a branch
     if ns.command == "eval":

@@ -131,9 +131,18 @@ class Probe:
             s.undeclare()
 
 
-def _child(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+def _child(args: list[str], log: Path, rt_priority: int = 0) -> subprocess.Popen[bytes]:
+    """Start ``python args``; with ``rt_priority`` it runs under ``SCHED_FIFO`` from its
+    first instruction, so every thread it creates (Zenoh's too) inherits the policy."""
+    from gulim_console.stages import realtime
+
     out = log.open("wb")
-    return subprocess.Popen([sys.executable, *args], stdout=out, stderr=subprocess.STDOUT)
+    return subprocess.Popen(
+        [sys.executable, *args],
+        stdout=out,
+        stderr=subprocess.STDOUT,
+        preexec_fn=(lambda: realtime.enter(rt_priority)) if rt_priority else None,
+    )
 
 
 def _tail(log: Path) -> str:
@@ -141,8 +150,20 @@ def _tail(log: Path) -> str:
     return lines[-1] if lines else "(no output)"
 
 
-def run(duration_s: float) -> dict[str, Any]:
-    """One measured run; returns the figures."""
+def run(duration_s: float, rt_priority: int = 0) -> dict[str, Any]:
+    """One measured run; returns the figures.
+
+    ``rt_priority`` > 0 runs every process of the run (router, capture, engine, bridge and
+    the bare path's source and relay alike) under ``SCHED_FIFO`` at that priority, as the
+    deployment runs the control loops (README, Deploying across machines).
+    """
+    from gulim_console.stages import realtime
+
+    if rt_priority and not realtime.permitted(rt_priority):
+        raise GulimError(
+            f"--rt-priority {rt_priority}: real-time scheduling is not permitted here "
+            "(root, CAP_SYS_NICE or an rtprio limit); pass --rt-priority 0"
+        )
     frame_bytes, target_bytes = payload_sizes()
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -159,10 +180,10 @@ def run(duration_s: float) -> dict[str, Any]:
     logs = Path(tempfile.mkdtemp(prefix="gulim-bench-latency-"))
     procs: dict[str, subprocess.Popen[bytes]] = {}
     try:
-        procs["router"] = _child(specs.pop("router"), logs / "router.log")
+        procs["router"] = _child(specs.pop("router"), logs / "router.log", rt_priority)
         _wait_port(port, procs["router"], logs / "router.log")
         for name, args in specs.items():
-            procs[name] = _child(args, logs / f"{name}.log")
+            procs[name] = _child(args, logs / f"{name}.log", rt_priority)
         session = open_session(BusConfig(connect=(ep,), mode="client"))
         probe = Probe(session)
         deadline = time.monotonic() + 90.0
@@ -223,6 +244,7 @@ def run(duration_s: float) -> dict[str, Any]:
         "engine_cycle_p99_ms": status1.cycle_p99_ms,
         "engine_cpu_pct": cpu_pct["engine"],
         "cpu_pct": cpu_pct,
+        "rt_priority": rt_priority,
     }
 
 
@@ -240,9 +262,9 @@ def _wait_port(port: int, proc: subprocess.Popen[bytes], log: Path) -> None:
     raise GulimError(f"router did not listen on port {port}")
 
 
-def main(duration_s: float, json_path: Path | None) -> int:
+def main(duration_s: float, json_path: Path | None, rt_priority: int = 0) -> int:
     """Run the benchmark and print the table."""
-    f = run(duration_s)
+    f = run(duration_s, rt_priority)
     cpu = ", ".join(f"{n} {v:.1f} %" for n, v in f["cpu_pct"].items())
     lines = [
         f"{f['samples']} frames at {f['rate_hz']:.0f} Hz over {f['duration_s']:.0f} s, "
@@ -258,6 +280,7 @@ def main(duration_s: float, json_path: Path | None) -> int:
         f"engine missed {f['missed_cycles']}/{f['cycles']} 4 ms cycles, "
         f"cycle p99 {f['engine_cycle_p99_ms']:.2f} ms",
         f"CPU (% of one core): {cpu}",
+        "scheduling: " + (f"every process SCHED_FIFO {rt_priority}" if rt_priority else "normal"),
     ]
     emit("latency", f, json_path, lines)
     return 0
