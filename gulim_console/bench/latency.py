@@ -14,8 +14,10 @@ over TCP on loopback. This process is a bridge-side probe: it subscribes to
 In the same run, the bare Zenoh path is timed as the floor: a source process publishes a
 frame-sized payload at 250 Hz, a relay process answers each one at once with a
 target-sized payload, and the probe times source → router → relay → router → probe. Its
-p99 is ``bare_hop_p99_ms``. CPU per process comes from ``/proc/<pid>/stat`` over the
-measured window; missed cycles are the engine's own count (``EngineStatus``).
+p99 is ``bare_hop_p99_ms``. The source's loop counts its own missed 4 ms deadlines
+(``bare_loop_missed_cycles``): the floor for the engine's missed cycles on this machine.
+CPU per process comes from ``/proc/<pid>/stat`` over the measured window; missed cycles
+are the engine's own count (``EngineStatus``).
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ from gulim_console.errors import GulimError, MessageError
 
 RATE_HZ = 250.0
 WARMUP_S = 3.0
-_STAMP = struct.Struct("<q")
+_STAMP = struct.Struct("<qqq")
+"""A bare-path payload's head: send time [ns], the source loop's cycles and missed cycles."""
 
 
 def _free_port() -> int:
@@ -91,6 +94,8 @@ class Probe:
         self.hop_s: list[float] = []
         self.targets = 0
         self.status: messages.EngineStatus | None = None
+        self.source_loop = (0, 0)
+        """(cycles, missed) of the bare path's 250 Hz source loop, latest."""
         self._last_capture_ns = 0
         self._lock = threading.Lock()
         self._subs = [
@@ -117,9 +122,10 @@ class Probe:
 
     def _on_hop(self, sample: zenoh.Sample) -> None:
         t_ns = time.time_ns()
-        (t0_ns,) = _STAMP.unpack_from(sample.payload.to_bytes())
-        if self.measuring:
-            with self._lock:
+        t0_ns, cycles, missed = _STAMP.unpack_from(sample.payload.to_bytes())
+        with self._lock:
+            self.source_loop = (cycles, missed)
+            if self.measuring:
                 self.hop_s.append((t_ns - t0_ns) * 1e-9)
 
     def _on_status(self, sample: zenoh.Sample) -> None:
@@ -197,10 +203,12 @@ def run(duration_s: float, rt_priority: int = 0) -> dict[str, Any]:
         time.sleep(WARMUP_S)
         status0 = probe.status
         cpu0 = {n: cpu_s(p.pid) for n, p in procs.items()}
+        loop0 = probe.source_loop
         t0 = time.monotonic()
         probe.measuring = True
         time.sleep(duration_s)
         probe.measuring = False
+        loop1 = probe.source_loop
         wall = time.monotonic() - t0
         cpu1 = {n: cpu_s(p.pid) for n, p in procs.items()}
         status1 = probe.status
@@ -242,6 +250,9 @@ def run(duration_s: float, rt_priority: int = 0) -> dict[str, Any]:
         "cycles": status1.cycles - status0.cycles,
         "missed_cycles": status1.missed_cycles - status0.missed_cycles,
         "engine_cycle_p99_ms": status1.cycle_p99_ms,
+        # The floor for missed cycles: a 250 Hz loop that only publishes, on the same cores.
+        "bare_loop_cycles": loop1[0] - loop0[0],
+        "bare_loop_missed_cycles": loop1[1] - loop0[1],
         "engine_cpu_pct": cpu_pct["engine"],
         "cpu_pct": cpu_pct,
         "rt_priority": rt_priority,
@@ -278,7 +289,8 @@ def main(duration_s: float, json_path: Path | None, rt_priority: int = 0) -> int
         f"bare Zenoh path (floor)  p50 {f['bare_hop_p50_ms']:.3f}  p99 {f['bare_hop_p99_ms']:.3f}"
         f"  max {f['bare_hop_max_ms']:.3f} ms; pipeline overhead p99 {f['overhead_p99_ms']:.3f} ms",
         f"engine missed {f['missed_cycles']}/{f['cycles']} 4 ms cycles, "
-        f"cycle p99 {f['engine_cycle_p99_ms']:.2f} ms",
+        f"cycle p99 {f['engine_cycle_p99_ms']:.2f} ms; the bare path's 250 Hz source loop "
+        f"(floor) missed {f['bare_loop_missed_cycles']}/{f['bare_loop_cycles']}",
         f"CPU (% of one core): {cpu}",
         "scheduling: " + (f"every process SCHED_FIFO {rt_priority}" if rt_priority else "normal"),
     ]
@@ -297,7 +309,7 @@ def _source(endpoint: str, size: int) -> None:
     pad = bytes(max(0, size - _STAMP.size))
     rate = Rate(RATE_HZ)
     while not stop.is_set():
-        pub.put(_STAMP.pack(time.time_ns()) + pad)
+        pub.put(_STAMP.pack(time.time_ns(), rate.cycles, rate.missed) + pad)
         rate.sleep()
     session.close()
 
