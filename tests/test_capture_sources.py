@@ -15,7 +15,7 @@ from tests.test_bvh import SMALL
 
 def test_bvh_file_plays_every_frame_once_then_is_exhausted() -> None:
     m = bvh.loads(SMALL)
-    with BvhFileSource(m, loop=False, speed=20.0) as src:
+    with BvhFileSource(m, loop=False, speed=1.0) as src:
         frames = []
         while not src.exhausted:
             f = src.read(0.5)
@@ -29,11 +29,17 @@ def test_bvh_file_plays_every_frame_once_then_is_exhausted() -> None:
 
 def test_bvh_file_loops() -> None:
     m = bvh.loads(SMALL)
-    with BvhFileSource(m, loop=True, speed=50.0) as src:
-        got = [src.read(0.5) for _ in range(5)]
-    assert all(f is not None for f in got)
     p_all, _ = m.world_poses_all()
-    np.testing.assert_array_equal(got[4].p_world_m, p_all[0])  # type: ignore[union-attr]
+    with BvhFileSource(m, loop=True, speed=50.0) as src:
+        ks = []
+        for i in range(6):
+            f = src.read(0.5)
+            assert f is not None
+            # Frame k of the clock; a reader that falls behind skips frames (src.skipped).
+            k = i + src.skipped
+            np.testing.assert_array_equal(f.p_world_m, p_all[k % m.n_frames])
+            ks.append(k)
+    assert ks[-1] >= 2 * m.n_frames  # went round the 2-frame file at least twice
     assert not src.exhausted
 
 
