@@ -464,8 +464,10 @@ def _replay(ns: argparse.Namespace, session: object, stop: object) -> None:
     rerun = remap.Remap(session, ns.remap, lambda: player.position_s) if ns.remap else None
     if rerun is not None and not rerun.wait_ready():
         print("gulim replay: the remap engine did not start in 10 s", file=sys.stderr)
+    stale_halts = 0
     try:
         sent = player.run(stop, loop=ns.loop)
+        stale_halts = rerun.stale_halts if rerun is not None else 0
     finally:
         sub.undeclare()
         if rerun is not None:
@@ -475,7 +477,7 @@ def _replay(ns: argparse.Namespace, session: object, stop: object) -> None:
         for exc in rerun.errors:
             print(f"gulim replay: remap stage failed: {exc!r}", file=sys.stderr)
         arms = remap.compare(remap.recorded_path(ns.file, player.t0_ns), rerun.path())
-        print(remap.summary(ns.remap, arms), flush=True)
+        print(remap.summary(ns.remap, arms, stale_halts), flush=True)
 
 
 def _sessions(ns: argparse.Namespace) -> int:

@@ -65,7 +65,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _remap(path: Path, mode: str) -> tuple[remap.ArmComparison, remap.ArmComparison]:
+def _remap_once(path: Path, mode: str) -> tuple[tuple[remap.ArmComparison, ...], int]:
     session = open_session(BusConfig(listen=(f"tcp/127.0.0.1:{free_port()}",)))
     try:
         samples, _, _ = replay.load(path, skip_keys=remap.SKIP_KEYS)
@@ -75,10 +75,26 @@ def _remap(path: Path, mode: str) -> tuple[remap.ArmComparison, remap.ArmCompari
         with remap.Remap(session, mode, lambda: player.position_s) as rerun:
             assert rerun.wait_ready()
             player.run(threading.Event())
+            stale_halts = rerun.stale_halts  # before the end of the replay starves it too
             assert not rerun.errors
-            return remap.compare(remap.recorded_path(path, player.t0_ns), rerun.path())
+            arms = remap.compare(remap.recorded_path(path, player.t0_ns), rerun.path())
+            return arms, stale_halts
     finally:
         session.close()
+
+
+def _remap(path: Path, mode: str) -> tuple[remap.ArmComparison, remap.ArmComparison]:
+    """The comparison of a re-run that kept time.
+
+    A re-run whose replay fell behind (the machine busy elsewhere) halts for stale input
+    and waits for the next clutch engage: that run is starved, not wrong, and says so
+    (``stale_halts``). It is run again, up to three times in all.
+    """
+    for _ in range(3):
+        (right, left), stale_halts = _remap_once(path, mode)
+        if stale_halts == 0:
+            return right, left
+    raise AssertionError(f"every re-run was starved of capture ({stale_halts} stale halts)")
 
 
 @pytest.mark.e2e

@@ -145,9 +145,15 @@ def compare(recorded: TcpPath, remapped: TcpPath) -> tuple[ArmComparison, ArmCom
     )
 
 
-def summary(mode: str, arms: tuple[ArmComparison, ArmComparison]) -> str:
-    """Lines for people: one per arm."""
+def summary(mode: str, arms: tuple[ArmComparison, ArmComparison], stale_halts: int = 0) -> str:
+    """Lines for people: one per arm, and a warning if the re-run went without capture."""
     lines = [f"remap {mode} vs recorded (TCP paths on session time):"]
+    if stale_halts:
+        lines.append(
+            f"  warning: the re-run halted {stale_halts} time(s) for stale input (the replay "
+            "fell behind); after a halt each arm waits for a fresh clutch engage, so the "
+            "paths are not like for like from there"
+        )
     for a in arms:
         name = "right" if a.side == "r" else "left"
         if a.samples == 0:
@@ -211,6 +217,15 @@ class Remap:
                 return True
             time.sleep(0.02)
         return False
+
+    @property
+    def stale_halts(self) -> int:
+        """Times the new engine halted an arm because the replayed capture came late.
+
+        Read it as soon as the replay ends: the engine halts for stale input about
+        ``stale_input_timeout_s`` after the last frame, and that halt is not the replay's fault.
+        """
+        return self.engine.stale_halts
 
     def path(self) -> TcpPath:
         """The new TCP path so far, on session time."""

@@ -52,6 +52,12 @@ class EngineConfig:
     """A robot measured farther than this from the engine's target [rad, any joint] has
     restarted or been moved: that arm restarts from the measured joints and waits for a
     fresh clutch engage, so the new bridge is never sent towards the old pose."""
+    settle_speed_rad_s: float = 0.05
+    """A robot that speaks again after a silence is restarted from only once it is at rest:
+    no joint of a connected arm faster than this [rad/s] between two states. A robot still
+    moving (it went on towards the last target while the engine heard nothing) would be
+    sent back to where it was; with no targets the bridge holds within 100 ms and it
+    stops."""
     frame_triggered: bool = True
     """Run a cycle as soon as a capture frame arrives (the grid restarts from it), besides
     the fixed-rate cycles: the frame does not wait up to a period for its target."""
@@ -151,6 +157,9 @@ class EngineStage:
         self._cycles_timed = 0
         self.rate: Rate | None = None
         self.resyncs = 0
+        self.stale_halts = 0
+        """Times an arm halted because capture frames stopped coming after they had come
+        (a dead stream, or a replay that fell behind)."""
 
     def close(self) -> None:
         for sub in self._subs:
@@ -192,6 +201,8 @@ class EngineStage:
         robot_seen = self.robot.take()[1]
         t_robot_s = 0.0
         robot_silent = False
+        robot_prev: messages.RobotState | None = None
+        moving_logged = False
         self.resyncs = 0
         t_prev = time.perf_counter() - dt
         while not stop.is_set():
@@ -230,15 +241,26 @@ class EngineStage:
             if rcount != robot_seen and isinstance(rmsg, messages.RobotState):
                 robot_seen, t_robot_s = rcount, t_s
                 if robot_silent:
-                    # The robot is back (a restarted bridge, a restored link): start from
-                    # where it is, and wait for a fresh clutch engage.
-                    robot_silent = False
-                    log.warning("robot state back: restarting from the measured joints")
-                    arms = self._resync(arms, rmsg, cfg.mode, force=True)
+                    # The robot is back (a restarted bridge, a restored link): once it is at
+                    # rest, start from where it is and wait for a fresh clutch engage.
+                    speed = robot_speed_rad_s(robot_prev, rmsg)
+                    if speed <= self.cfg.settle_speed_rad_s:
+                        robot_silent, moving_logged = False, False
+                        log.warning("robot state back: restarting from the measured joints")
+                        arms = self._resync(arms, rmsg, cfg.mode, force=True)
+                    elif not moving_logged:
+                        moving_logged = True
+                        log.warning(
+                            "robot state back, the robot moving (%.2f rad/s): no targets "
+                            "until it is at rest",
+                            speed,
+                        )
                 else:
                     arms = self._resync(arms, rmsg, cfg.mode)
+                robot_prev = rmsg
             elif not robot_silent and t_s - t_robot_s > self.cfg.robot_timeout_s:
                 robot_silent = True
+                robot_prev = None  # at rest is judged on two states after the silence
                 log.warning(
                     "no robot state for %.0f ms: halting both arms, no targets until it is back",
                     (t_s - t_robot_s) * 1e3,
@@ -266,11 +288,18 @@ class EngineStage:
                         log.warning("unusable capture frame %d: %s", frame.seq, exc)
             for s in SIDES:
                 hand = inputs[s] if inputs is not None else None
+                was_stale = arms[s].flags & codes.SafetyCode.STALE_INPUT_HALT
                 # Stepped in turn: the left arm is judged against the right arm's new target.
                 arms[s] = teleop.step(
                     arms[s], hand, cfg, self.ik[s], t_s, dt, estop or robot_silent,
                     time.perf_counter, other=arms["l" if s == "r" else "r"],
                 )  # fmt: skip
+                if (
+                    t_frame_s is not None
+                    and not was_stale
+                    and (arms[s].flags & codes.SafetyCode.STALE_INPUT_HALT)
+                ):
+                    self.stale_halts += 1
             seq += 1
             # Nobody to follow: a bridge that comes back must not find old targets waiting.
             if not robot_silent:
@@ -383,6 +412,29 @@ class _EngineExtra:
     capture_rate_hz: float
     force: dict[str, float]
     robot_age_ms: float
+
+
+def robot_speed_rad_s(prev: messages.RobotState | None, new: messages.RobotState) -> float:
+    """Fastest joint of the arms connected in both states [rad/s], on the bridge's clock.
+
+    Infinite when it cannot be told (no earlier state, states not apart in time, joints
+    missing): the caller then waits for the next state.
+    """
+    if prev is None or new.t_ns <= prev.t_ns:
+        return float("inf")
+    dt = (new.t_ns - prev.t_ns) * 1e-9
+    fastest = 0.0
+    for a, b in ((prev.right, new.right), (prev.left, new.left)):
+        if not (a.connected and b.connected):
+            continue
+        qa, qb = np.asarray(a.q_rad, float), np.asarray(b.q_rad, float)
+        if qa.shape != (7,) or qb.shape != (7,):
+            return float("inf")
+        step = float(np.abs(qb - qa).max())
+        if not np.isfinite(step):
+            return float("inf")
+        fastest = max(fastest, step / dt)
+    return fastest
 
 
 def _force(f: float) -> float:
