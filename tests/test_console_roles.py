@@ -358,13 +358,17 @@ def test_a_silent_operator_tab_engages_the_estop(
 
 
 @pytest.mark.e2e
-def test_a_supervisor_without_a_browser_gets_the_scene_as_it_moves(stages) -> None:
+def test_a_supervisor_without_a_browser_gets_the_scene_as_it_moves_and_nobody_costs_nothing(
+    stages,
+) -> None:
     # The fan-out bench's socket supervisors (`gulim bench console --supervisors socket`)
     # count what a tab's worker would: the first batch carries the whole scene, then the
     # skeleton moves with the 30 Hz capture and every change arrives as a batch.
     from gulim_console.bench.console import _SocketSupervisor
 
     app, _ = stages
+    time.sleep(1.0)  # the capture moves the skeleton at 30 Hz
+    assert app.scene.draws == 0, "drew with nobody watching"
     sup = _SocketSupervisor(app.cfg.port)
     try:
         deadline = time.monotonic() + 20.0
@@ -376,5 +380,6 @@ def test_a_supervisor_without_a_browser_gets_the_scene_as_it_moves(stages) -> No
         n1, t1 = sup.count()
         assert (t1 - t0) / 1e3 >= 3.0
         assert n1 - n0 >= 15, f"{n1 - n0:.0f} batches in 3 s while the skeleton moved"
+        assert app.scene.draws >= 15
     finally:
         sup.close()

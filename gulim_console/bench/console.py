@@ -34,6 +34,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import msgspec
+
 from gulim_console.bench.browser import CHROMIUM, CHROMIUM_ARGS
 from gulim_console.bench.latency import cpu_s
 from gulim_console.bus import keys, messages
@@ -172,6 +174,24 @@ class _SocketSupervisor:
             f"ws://127.0.0.1:{port}",
             subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
             max_size=None,  # the first batch carries every mesh
+        )
+        # A viser client reports its camera first; only then does the server count it as
+        # connected (and the console draw for it), as for a tab.
+        self._ws.send(
+            msgspec.msgpack.encode(
+                {
+                    "type": "ViewerCameraMessage",
+                    "wxyz": (1.0, 0.0, 0.0, 0.0),
+                    "position": (4.2, 0.5, 2.0),
+                    "fov": 0.785,
+                    "near": 0.01,
+                    "far": 1000.0,
+                    "image_height": 900,
+                    "image_width": 1440,
+                    "look_at": (0.1, 0.45, 0.72),
+                    "up_direction": (0.0, 0.0, 1.0),
+                }
+            )
         )
         self.batches = 0
         self.bytes = 0

@@ -185,11 +185,14 @@ class _Scene:
         self.workcell = WorkcellView(server)
         self._drawn = (0, 0, 0)
         self.draw_errors = 0
+        self.draws = 0
+        """Redraws done (one per loop pass with something new to show)."""
 
     def draw(self, snap: BusSnapshot) -> None:
         counts = (snap.robot.count, snap.skeleton.count, snap.engine.count)
         if counts == self._drawn:
             return
+        self.draws += 1
         with self._server.atomic():
             if snap.robot.count != self._drawn[0] and snap.robot.msg is not None:
                 self._guard("robot state", self.robot.update, snap.robot.msg)
@@ -568,20 +571,22 @@ class ConsoleApp:
         while True:
             now_s = time.monotonic()
             snap = self.bus.snapshot()
-            self.scene.draw(snap)
+            viewers = len(server.get_clients())
             if snap.engine.msg is not None and snap.engine.t_rx_s is not None:
                 self.history.add(snap.engine.t_rx_s, snap.engine.msg, snap.robot.msg)
-            if now_s >= next_panel_s:
+            # Nobody watching: keep the history for the plots, draw nothing. The first
+            # pass after a tab connects draws the newest of everything.
+            if viewers:
+                self.scene.draw(snap)
+            if viewers and now_s >= next_panel_s:
                 next_panel_s = now_s + 1.0 / cfg.panel_hz
-                self.panels.update(
-                    snap, now_s, len(server.get_clients()), self.scene.draw_errors, self.estop
-                )
+                self.panels.update(snap, now_s, viewers, self.scene.draw_errors, self.estop)
                 replay = replay_panel.active(snap.replay, now_s)
                 self.replay_banner.update(replay)
                 controls = self.operator_controls()
                 if controls is not None:
                     controls.set_replay(replay)
-            if now_s >= next_plot_s:
+            if viewers and now_s >= next_plot_s:
                 next_plot_s = now_s + 1.0 / cfg.plot_hz
                 self.plots.update(self.history, now_s)
                 if snap.camera.msg is not None:
@@ -593,9 +598,7 @@ class ConsoleApp:
                 next_status_s += cfg.status_period_s
                 if next_status_s < now_s:
                     next_status_s = now_s + cfg.status_period_s
-                status = ConsoleStatus(
-                    seq=seq, t_ns=time.time_ns(), clients=len(server.get_clients())
-                )
+                status = ConsoleStatus(seq=seq, t_ns=time.time_ns(), clients=viewers)
                 self._pub_status.put(messages.encode(status))
                 seq += 1
             if not rate.sleep(stop):
