@@ -322,6 +322,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="supervisors as Chromium tabs (default) or as websocket clients that count "
         "the same updates without drawing them (the console's fan-out without the browsers)",
     )
+    be = bench_sub.add_parser(
+        "engine", help="the engine's work on one capture frame, offline, phase by phase"
+    )
+    be.add_argument("--json", type=Path, default=None, metavar="FILE")
+    be.add_argument("--frames", type=int, default=2500, help="frames timed (250 Hz: 10 s)")
+    be.add_argument(
+        "--sleep-ms",
+        type=float,
+        default=0.0,
+        metavar="MS",
+        help="sleep between frames, as the live engine does between cycles (cold caches)",
+    )
     bi = bench_sub.add_parser("ik", help="ArmIK vs TRAC-IK (pytracik): global and tracking")
     bi.add_argument("--json", type=Path, default=None, metavar="FILE")
     bi.add_argument("--n", type=int, default=1000, help="random reachable poses per test")
@@ -539,6 +551,10 @@ def _dispatch(ns: argparse.Namespace) -> int:
         return bench_console.run(
             ns.clients, ns.duration, ns.json, ns.browser_priority, ns.rt_priority, ns.supervisors
         )
+    if ns.command == "bench" and ns.bench == "engine":
+        from gulim_console.bench import engine as bench_engine
+
+        return bench_engine.main(ns.json, ns.frames, ns.sleep_ms)
     if ns.command == "bench" and ns.bench == "ik":
         from gulim_console.bench import ik as bench_ik
 

@@ -286,20 +286,13 @@ class EngineStage:
                     self.bad_frames += 1
                     if self.bad_frames <= 5:
                         log.warning("unusable capture frame %d: %s", frame.seq, exc)
-            for s in SIDES:
-                hand = inputs[s] if inputs is not None else None
-                was_stale = arms[s].flags & codes.SafetyCode.STALE_INPUT_HALT
-                # Stepped in turn: the left arm is judged against the right arm's new target.
-                arms[s] = teleop.step(
-                    arms[s], hand, cfg, self.ik[s], t_s, dt, estop or robot_silent,
-                    time.perf_counter, other=arms["l" if s == "r" else "r"],
-                )  # fmt: skip
-                if (
-                    t_frame_s is not None
-                    and not was_stale
-                    and (arms[s].flags & codes.SafetyCode.STALE_INPUT_HALT)
-                ):
-                    self.stale_halts += 1
+            before = arms
+            arms = step_arms(arms, inputs, cfg, self.ik, t_s, dt, estop or robot_silent)
+            if t_frame_s is not None:
+                stale = codes.SafetyCode.STALE_INPUT_HALT
+                self.stale_halts += sum(
+                    1 for s in SIDES if arms[s].flags & stale and not before[s].flags & stale
+                )
             seq += 1
             # Nobody to follow: a bridge that comes back must not find old targets waiting.
             if not robot_silent:
@@ -309,8 +302,8 @@ class EngineStage:
                             seq=seq,
                             t_capture_ns=t_capture_ns,
                             t_sent_ns=time.time_ns(),
-                            right=_target(arms["r"], force["r"]),
-                            left=_target(arms["l"], force["l"]),
+                            right=arm_target(arms["r"], force["r"]),
+                            left=arm_target(arms["l"], force["l"]),
                         )
                     )
                 )
@@ -414,6 +407,29 @@ class _EngineExtra:
     robot_age_ms: float
 
 
+def step_arms(
+    arms: dict[str, teleop.ArmTeleop],
+    inputs: dict[str, teleop.HandInput] | None,
+    cfg: teleop.TeleopConfig,
+    ik: dict[Side, ArmIK],
+    t_s: float,
+    dt_s: float,
+    halt: bool,
+) -> dict[str, teleop.ArmTeleop]:
+    """One engine cycle for both arms (``inputs``: this cycle's new frame, or None).
+
+    The right arm first, then the left judged against the right arm's new target.
+    """
+    out = dict(arms)
+    for s in SIDES:
+        hand = inputs[s] if inputs is not None else None
+        out[s] = teleop.step(
+            out[s], hand, cfg, ik[s], t_s, dt_s, halt, time.perf_counter,
+            other=out["l" if s == "r" else "r"],
+        )  # fmt: skip
+    return out
+
+
 def robot_speed_rad_s(prev: messages.RobotState | None, new: messages.RobotState) -> float:
     """Fastest joint of the arms connected in both states [rad/s], on the bridge's clock.
 
@@ -442,7 +458,8 @@ def _force(f: float) -> float:
     return float(min(max(f, 0.0), 20.0)) if np.isfinite(f) else 20.0
 
 
-def _target(arm: teleop.ArmTeleop, force_n: float) -> messages.ArmTarget:
+def arm_target(arm: teleop.ArmTeleop, force_n: float) -> messages.ArmTarget:
+    """The bus form of one arm's target after a step."""
     q = arm.q_cmd_rad
     if not np.all(np.isfinite(q)):  # pragma: no cover - the filter never returns one
         raise RuntimeError("non-finite joint target")
