@@ -351,6 +351,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="run every process of the bench under SCHED_FIFO N, as deployed "
         "(default 0: normal scheduling)",
     )
+    bl.add_argument(
+        "--plots",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="draw the latency tails (DIR/latency.png): e2e, its two parts, the bare path",
+    )
 
     m = sub.add_parser("model", help="the YuMi model in robots/yumi")
     msub = m.add_subparsers(dest="action", required=True, parser_class=_Parser)
@@ -562,7 +569,7 @@ def _dispatch(ns: argparse.Namespace) -> int:
     if ns.command == "bench" and ns.bench == "latency":
         from gulim_console.bench import latency as bench_latency
 
-        return bench_latency.main(ns.duration, ns.json, ns.rt_priority)
+        return bench_latency.main(ns.duration, ns.json, ns.rt_priority, ns.plots)
     if ns.command == "bench":
         raise GulimError(f"benchmark {ns.bench!r} is not wired")  # each bench adds a branch
     if ns.command == "eval":

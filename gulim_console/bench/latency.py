@@ -31,6 +31,7 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -156,8 +157,18 @@ def _tail(log: Path) -> str:
     return lines[-1] if lines else "(no output)"
 
 
-def run(duration_s: float, rt_priority: int = 0) -> dict[str, Any]:
-    """One measured run; returns the figures.
+@dataclass(frozen=True)
+class Samples:
+    """Every timing of one run [s], in arrival order (for plots)."""
+
+    e2e_s: np.ndarray
+    capture_to_sent_s: np.ndarray
+    sent_to_bridge_s: np.ndarray
+    bare_path_s: np.ndarray
+
+
+def run(duration_s: float, rt_priority: int = 0) -> tuple[dict[str, Any], Samples]:
+    """One measured run; returns the figures and the samples behind them.
 
     ``rt_priority`` > 0 runs every process of the run (router, capture, engine, bridge and
     the bare path's source and relay alike) under ``SCHED_FIFO`` at that priority, as the
@@ -229,7 +240,13 @@ def run(duration_s: float, rt_priority: int = 0) -> dict[str, Any]:
     hop = percentiles_us(probe.hop_s)
     c2s = percentiles_us(probe.capture_to_sent_s)
     s2b = percentiles_us(probe.sent_to_bridge_s)
-    return {
+    samples = Samples(
+        np.asarray(probe.e2e_s),
+        np.asarray(probe.capture_to_sent_s),
+        np.asarray(probe.sent_to_bridge_s),
+        np.asarray(probe.hop_s),
+    )
+    figures = {
         "duration_s": round(wall, 2),
         "rate_hz": RATE_HZ,
         "frame_bytes": frame_bytes,
@@ -257,6 +274,7 @@ def run(duration_s: float, rt_priority: int = 0) -> dict[str, Any]:
         "cpu_pct": cpu_pct,
         "rt_priority": rt_priority,
     }
+    return figures, samples
 
 
 def _wait_port(port: int, proc: subprocess.Popen[bytes], log: Path) -> None:
@@ -273,9 +291,11 @@ def _wait_port(port: int, proc: subprocess.Popen[bytes], log: Path) -> None:
     raise GulimError(f"router did not listen on port {port}")
 
 
-def main(duration_s: float, json_path: Path | None, rt_priority: int = 0) -> int:
-    """Run the benchmark and print the table."""
-    f = run(duration_s, rt_priority)
+def main(
+    duration_s: float, json_path: Path | None, rt_priority: int = 0, plots: Path | None = None
+) -> int:
+    """Run the benchmark and print the table; with ``plots``, draw the latency tails there."""
+    f, samples = run(duration_s, rt_priority)
     cpu = ", ".join(f"{n} {v:.1f} %" for n, v in f["cpu_pct"].items())
     lines = [
         f"{f['samples']} frames at {f['rate_hz']:.0f} Hz over {f['duration_s']:.0f} s, "
@@ -294,6 +314,11 @@ def main(duration_s: float, json_path: Path | None, rt_priority: int = 0) -> int
         f"CPU (% of one core): {cpu}",
         "scheduling: " + (f"every process SCHED_FIFO {rt_priority}" if rt_priority else "normal"),
     ]
+    if plots is not None:
+        from gulim_console.bench.latency_plot import plot_tails
+
+        path = plot_tails(samples, f, plots / "latency.png")
+        lines.append(f"plot: {path}")
     emit("latency", f, json_path, lines)
     return 0
 

@@ -1,0 +1,47 @@
+"""``gulim bench latency``: the stages as processes through a router, as the command runs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from gulim_console.bench.latency_plot import tail
+
+
+@given(st.lists(st.floats(1e-5, 1.0), min_size=1, max_size=200, unique=True))
+def test_the_tail_is_the_share_of_samples_at_least_that_slow(samples: list[float]) -> None:
+    s = np.asarray(samples)
+    x, share = tail(s)
+    assert np.all(np.diff(x) >= 0) and share[0] == 1.0
+    for xi, si in zip(x, share, strict=True):
+        assert si == pytest.approx(np.mean(s * 1e3 >= xi))
+
+
+@pytest.mark.e2e
+def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path) -> None:
+    out = tmp_path / "latency.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "gulim_console", "bench", "latency", "--duration", "3",
+         "--json", str(out), "--plots", str(tmp_path)],
+        capture_output=True, text=True, timeout=240, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    fig = json.loads(out.read_text())
+    for key in ("e2e_p50_ms", "e2e_p99_ms", "e2e_max_ms", "bare_hop_p99_ms", "missed_cycles",
+                "cycles", "engine_cpu_pct"):  # fmt: skip
+        assert key in fig, key
+    # 250 Hz for 3 s, both paths timed; the cycles are the engine's own count.
+    assert fig["samples"] > 300 and fig["hop_samples"] > 300
+    assert fig["cycles"] > 500
+    # The pipeline takes the bare path's route plus the engine's work: it is slower.
+    assert fig["e2e_p50_ms"] > fig["bare_hop_p50_ms"] > 0
+    assert 0 < fig["engine_cpu_pct"] < 200
+    png = tmp_path / "latency.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
