@@ -31,6 +31,16 @@ def _rt_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _cpus_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cpus",
+        default=None,
+        metavar="LIST",
+        help="run only on these CPUs, e.g. 3 or 2-3 (taskset's list form; default: any); "
+        "the engine on a core of its own, see README, Deployment",
+    )
+
+
 def _bus_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("bus")
     g.add_argument(
@@ -170,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="address --serve-axis listens on (default 127.0.0.1; 0.0.0.0: every interface)",
     )
     _rt_arg(cs)
+    _cpus_arg(cs)
     _bus_args(cs)
     cn = csub.add_parser("neuron", help="Axis Neuron's live BVH broadcast (TCP, string format)")
     cn.add_argument("--host", default="127.0.0.1", help="Axis Neuron's address")
@@ -183,6 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     cn.add_argument("--rotation-order", default=None, help="Euler order (default YXZ)")
     _rt_arg(cn)
+    _cpus_arg(cn)
     _bus_args(cn)
     cb = csub.add_parser("bvh", help="play a BVH recording at its frame rate")
     cb.add_argument("file", type=Path, metavar="FILE")
@@ -190,17 +202,20 @@ def build_parser() -> argparse.ArgumentParser:
     cb.add_argument("--speed", type=float, default=1.0, help="playback speed factor")
     cb.add_argument("--unit-m", type=float, default=None, help="metres per file unit")
     _rt_arg(cb)
+    _cpus_arg(cb)
     _bus_args(cb)
 
     e = sub.add_parser("engine", help="gestures → GuLiM → IK → joint targets at 250 Hz")
     e.add_argument("--rate-hz", type=float, default=None, help="engine rate (default 250 Hz)")
     _rt_arg(e)
+    _cpus_arg(e)
     _bus_args(e)
 
     b = sub.add_parser("bridge", help="a robot: simulation or real YuMi")
     bsub = b.add_subparsers(dest="robot", required=True, parser_class=_Parser)
     bs = bsub.add_parser("sim", help="YuMi in MuJoCo, real time, the paper's experiment scene")
     _rt_arg(bs)
+    _cpus_arg(bs)
     _bus_args(bs)
     be = bsub.add_parser("egm", help="the real YuMi over ABB EGM (UDP), grippers over RWS")
     be.add_argument("--egm-port-left", type=int, default=6511, help="UDP port, left arm")
@@ -212,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="controller's RWS, e.g. http://192.168.125.1 (default: grippers unavailable)",
     )
     _rt_arg(be)
+    _cpus_arg(be)
     _bus_args(be)
 
     cam = sub.add_parser("camera", help="robot camera rendered offscreen, published as JPEG")
@@ -322,12 +338,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="supervisors as Chromium tabs (default) or as websocket clients that count "
         "the same updates without drawing them (the console's fan-out without the browsers)",
     )
-    be = bench_sub.add_parser(
+    ben = bench_sub.add_parser(
         "engine", help="the engine's work on one capture frame, offline, phase by phase"
     )
-    be.add_argument("--json", type=Path, default=None, metavar="FILE")
-    be.add_argument("--frames", type=int, default=2500, help="frames timed (250 Hz: 10 s)")
-    be.add_argument(
+    ben.add_argument("--json", type=Path, default=None, metavar="FILE")
+    ben.add_argument("--frames", type=int, default=2500, help="frames timed (250 Hz: 10 s)")
+    ben.add_argument(
         "--sleep-ms",
         type=float,
         default=0.0,
@@ -350,6 +366,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="run every process of the bench under SCHED_FIFO N, as deployed "
         "(default 0: normal scheduling)",
+    )
+    bl.add_argument(
+        "--isolate-engine",
+        action="store_true",
+        help="the engine alone on the last CPU, every other process on the rest "
+        "(as on an engine host; needs two CPUs)",
     )
     bl.add_argument(
         "--plots",
@@ -387,6 +409,10 @@ def _run_stage(ns: argparse.Namespace) -> int:
 
         capture_source = make_source(ns.source, vars(ns))
     stop = stop_event(ns.duration)
+    if getattr(ns, "cpus", None):
+        from gulim_console.stages import affinity
+
+        affinity.pin(affinity.parse_cpus(ns.cpus))  # before the session: its threads inherit it
     if getattr(ns, "rt_priority", 0):
         from gulim_console.stages import realtime
 
@@ -569,7 +595,7 @@ def _dispatch(ns: argparse.Namespace) -> int:
     if ns.command == "bench" and ns.bench == "latency":
         from gulim_console.bench import latency as bench_latency
 
-        return bench_latency.main(ns.duration, ns.json, ns.rt_priority, ns.plots)
+        return bench_latency.main(ns.duration, ns.json, ns.rt_priority, ns.plots, ns.isolate_engine)
     if ns.command == "bench":
         raise GulimError(f"benchmark {ns.bench!r} is not wired")  # each bench adds a branch
     if ns.command == "eval":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -25,11 +26,12 @@ def test_the_tail_is_the_share_of_samples_at_least_that_slow(samples: list[float
 
 
 @pytest.mark.e2e
-def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path) -> None:
+@pytest.mark.parametrize("isolate", [False, True], ids=["shared-cpus", "engine-isolated"])
+def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path, isolate: bool) -> None:
     out = tmp_path / "latency.json"
     proc = subprocess.run(
         [sys.executable, "-m", "gulim_console", "bench", "latency", "--duration", "3",
-         "--json", str(out), "--plots", str(tmp_path)],
+         "--json", str(out), "--plots", str(tmp_path)] + (["--isolate-engine"] if isolate else []),
         capture_output=True, text=True, timeout=240, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -43,5 +45,7 @@ def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path) -> N
     # The pipeline takes the bare path's route plus the engine's work: it is slower.
     assert fig["e2e_p50_ms"] > fig["bare_hop_p50_ms"] > 0
     assert 0 < fig["engine_cpu_pct"] < 200
+    last = max(os.sched_getaffinity(0))
+    assert fig["engine_cpus"] == ([last] if isolate else None)
     png = tmp_path / "latency.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000

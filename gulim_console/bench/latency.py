@@ -138,18 +138,42 @@ class Probe:
             s.undeclare()
 
 
-def _child(args: list[str], log: Path, rt_priority: int = 0) -> subprocess.Popen[bytes]:
-    """Start ``python args``; with ``rt_priority`` it runs under ``SCHED_FIFO`` from its
-    first instruction, so every thread it creates (Zenoh's too) inherits the policy."""
-    from gulim_console.stages import realtime
+def _child(
+    args: list[str], log: Path, rt_priority: int = 0, cpus: frozenset[int] | None = None
+) -> subprocess.Popen[bytes]:
+    """Start ``python args``; with ``rt_priority`` it runs under ``SCHED_FIFO``, with
+    ``cpus`` on those CPUs only, from its first instruction, so every thread it creates
+    (Zenoh's too) inherits both."""
+    from gulim_console.stages import affinity, realtime
+
+    def setup() -> None:
+        if cpus is not None:
+            affinity.pin(cpus)
+        if rt_priority:
+            realtime.enter(rt_priority)
 
     out = log.open("wb")
     return subprocess.Popen(
         [sys.executable, *args],
         stdout=out,
         stderr=subprocess.STDOUT,
-        preexec_fn=(lambda: realtime.enter(rt_priority)) if rt_priority else None,
+        preexec_fn=setup if rt_priority or cpus is not None else None,
     )
+
+
+def split_cpus(isolate_engine: bool) -> tuple[frozenset[int] | None, frozenset[int] | None]:
+    """``(engine's CPUs, everyone else's)``: with ``isolate_engine`` the last CPU this
+    process may use for the engine alone, the rest for the others; else (None, None).
+
+    Raises:
+        GulimError: when fewer than two CPUs are available.
+    """
+    if not isolate_engine:
+        return None, None
+    mine = sorted(os.sched_getaffinity(0))
+    if len(mine) < 2:
+        raise GulimError(f"--isolate-engine needs two CPUs or more; this process has {mine}")
+    return frozenset(mine[-1:]), frozenset(mine[:-1])
 
 
 def _tail(log: Path) -> str:
@@ -167,8 +191,13 @@ class Samples:
     bare_path_s: np.ndarray
 
 
-def run(duration_s: float, rt_priority: int = 0) -> tuple[dict[str, Any], Samples]:
+def run(
+    duration_s: float, rt_priority: int = 0, isolate_engine: bool = False
+) -> tuple[dict[str, Any], Samples]:
     """One measured run; returns the figures and the samples behind them.
+
+    ``isolate_engine`` gives the engine a CPU of its own and every other process of the
+    run (this one's probe included) the remaining ones, as an engine host would.
 
     ``rt_priority`` > 0 runs every process of the run (router, capture, engine, bridge and
     the bare path's source and relay alike) under ``SCHED_FIFO`` at that priority, as the
@@ -181,6 +210,7 @@ def run(duration_s: float, rt_priority: int = 0) -> tuple[dict[str, Any], Sample
             f"--rt-priority {rt_priority}: real-time scheduling is not permitted here "
             "(root, CAP_SYS_NICE or an rtprio limit); pass --rt-priority 0"
         )
+    engine_cpus, other_cpus = split_cpus(isolate_engine)
     frame_bytes, target_bytes = payload_sizes()
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -196,11 +226,15 @@ def run(duration_s: float, rt_priority: int = 0) -> tuple[dict[str, Any], Sample
     }
     logs = Path(tempfile.mkdtemp(prefix="gulim-bench-latency-"))
     procs: dict[str, subprocess.Popen[bytes]] = {}
+    my_cpus = os.sched_getaffinity(0)
     try:
-        procs["router"] = _child(specs.pop("router"), logs / "router.log", rt_priority)
+        procs["router"] = _child(specs.pop("router"), logs / "router.log", rt_priority, other_cpus)
         _wait_port(port, procs["router"], logs / "router.log")
         for name, args in specs.items():
-            procs[name] = _child(args, logs / f"{name}.log", rt_priority)
+            cpus = engine_cpus if name == "engine" else other_cpus
+            procs[name] = _child(args, logs / f"{name}.log", rt_priority, cpus)
+        if other_cpus is not None:
+            os.sched_setaffinity(0, other_cpus)  # the probe's Zenoh threads inherit it
         session = open_session(BusConfig(connect=(ep,), mode="client"))
         probe = Probe(session)
         deadline = time.monotonic() + 90.0
@@ -226,6 +260,7 @@ def run(duration_s: float, rt_priority: int = 0) -> tuple[dict[str, Any], Sample
         probe.close()
         session.close()
     finally:
+        os.sched_setaffinity(0, my_cpus)
         for p in procs.values():
             if p.poll() is None:
                 p.terminate()
@@ -273,6 +308,7 @@ def run(duration_s: float, rt_priority: int = 0) -> tuple[dict[str, Any], Sample
         "engine_cpu_pct": cpu_pct["engine"],
         "cpu_pct": cpu_pct,
         "rt_priority": rt_priority,
+        "engine_cpus": sorted(engine_cpus) if engine_cpus is not None else None,
     }
     return figures, samples
 
@@ -292,10 +328,14 @@ def _wait_port(port: int, proc: subprocess.Popen[bytes], log: Path) -> None:
 
 
 def main(
-    duration_s: float, json_path: Path | None, rt_priority: int = 0, plots: Path | None = None
+    duration_s: float,
+    json_path: Path | None,
+    rt_priority: int = 0,
+    plots: Path | None = None,
+    isolate_engine: bool = False,
 ) -> int:
     """Run the benchmark and print the table; with ``plots``, draw the latency tails there."""
-    f, samples = run(duration_s, rt_priority)
+    f, samples = run(duration_s, rt_priority, isolate_engine)
     cpu = ", ".join(f"{n} {v:.1f} %" for n, v in f["cpu_pct"].items())
     lines = [
         f"{f['samples']} frames at {f['rate_hz']:.0f} Hz over {f['duration_s']:.0f} s, "
@@ -312,7 +352,13 @@ def main(
         f"cycle p99 {f['engine_cycle_p99_ms']:.2f} ms; the bare path's 250 Hz source loop "
         f"(floor) missed {f['bare_loop_missed_cycles']}/{f['bare_loop_cycles']}",
         f"CPU (% of one core): {cpu}",
-        "scheduling: " + (f"every process SCHED_FIFO {rt_priority}" if rt_priority else "normal"),
+        "scheduling: "
+        + (f"every process SCHED_FIFO {rt_priority}" if rt_priority else "normal")
+        + (
+            f"; the engine alone on CPU {','.join(map(str, f['engine_cpus']))}"
+            if f["engine_cpus"]
+            else ""
+        ),
     ]
     if plots is not None:
         from gulim_console.bench.latency_plot import plot_tails

@@ -58,9 +58,11 @@ def plot_tails(samples: Samples, figures: dict[str, Any], path: Path) -> Path:
     ax.set_xlabel("latency [ms]")
     ax.set_ylabel("share of frames at least this slow")
     sched = figures.get("rt_priority") or 0
+    cpus = figures.get("engine_cpus")
     ax.set_title(
         f"gulim bench latency: {n:,} frames at 250 Hz over {figures.get('duration_s', 0):.0f} s, "
-        + (f"SCHED_FIFO {sched}" if sched else "normal scheduling"),
+        + (f"SCHED_FIFO {sched}" if sched else "normal scheduling")
+        + (f", engine alone on CPU {','.join(map(str, cpus))}" if cpus else ""),
         fontsize=10,
     )
     ax.grid(True, which="both", alpha=0.3)
