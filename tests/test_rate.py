@@ -39,3 +39,25 @@ def test_a_wake_event_ends_the_wait_early_and_restarts_the_grid_from_it() -> Non
     t = time.perf_counter()
     rate.sleep(wake)
     assert time.perf_counter() - t >= 0.095  # the next deadline is a period after the wake
+
+
+def test_a_hold_waits_past_the_deadline_for_an_event_due_just_after_it() -> None:
+    rate = Rate(20.0)  # 50 ms period
+    wake = threading.Event()
+    t_deadline = rate.next_deadline_s
+    threading.Timer(t_deadline - time.perf_counter() + 0.015, wake.set).start()
+    assert rate.sleep(wake, hold_s=0.05) is True
+    woke = time.perf_counter()
+    assert 0.01 <= woke - t_deadline < 0.04  # the event's time, past the deadline
+    # The grid restarts from the event, as for an early one.
+    assert abs(rate.next_deadline_s - (woke + 0.05)) < 0.005
+
+
+def test_a_hold_that_sees_no_event_runs_late_on_the_same_grid() -> None:
+    rate = Rate(20.0)
+    wake = threading.Event()
+    t_deadline = rate.next_deadline_s
+    assert rate.sleep(wake, hold_s=0.02) is True
+    assert time.perf_counter() - t_deadline >= 0.019  # held the whole 20 ms
+    assert rate.next_deadline_s == t_deadline + 0.05  # no drift: one period after the old one
+    assert rate.missed == 0

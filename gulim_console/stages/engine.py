@@ -61,6 +61,13 @@ class EngineConfig:
     frame_triggered: bool = True
     """Run a cycle as soon as a capture frame arrives (the grid restarts from it), besides
     the fixed-rate cycles: the frame does not wait up to a period for its target."""
+    frame_hold_s: float = 0.001
+    """With ``frame_triggered``: when the next capture frame is due within this long of a
+    timer deadline (by the frames' own rate), wait up to this long past the deadline for it
+    instead of running a cycle without it. At a
+    capture rate equal to the engine's the two clocks drift past each other; each time, a
+    cycle ran just before the frame, cost a cycle's work and delayed the frame behind it.
+    0 turns it off."""
     lock_mode: bool = False
     """Keep ``teleop.mode`` whatever ``TeleopSettings`` say (a remapped replay compares one
     mapping on recorded motion; thresholds and forces still follow the settings)."""
@@ -321,7 +328,15 @@ class EngineStage:
                 time.perf_counter() - t_start
             ) * 1e3
             self._cycles_timed += 1
-            rate.sleep(self.frame_arrived if self.cfg.frame_triggered else None)
+            if self.cfg.frame_triggered:
+                hold = 0.0
+                if self.cfg.frame_hold_s > 0.0 and t_frame_s is not None and frame_period_s > 0:
+                    due = t0 + t_frame_s + frame_period_s  # perf_counter clock
+                    if abs(due - rate.next_deadline_s) <= self.cfg.frame_hold_s:
+                        hold = self.cfg.frame_hold_s
+                rate.sleep(self.frame_arrived, hold)
+            else:
+                rate.sleep()
 
     def cycle_p99_ms(self) -> float:
         """99th percentile of the last cycles' work [ms] (the order statistic; 0: none)."""

@@ -19,12 +19,20 @@ class Rate:
         self.cycles = 0
         self.missed = 0
 
-    def sleep(self, wake: threading.Event | None = None) -> bool:
+    @property
+    def next_deadline_s(self) -> float:
+        """The next deadline on ``time.perf_counter``'s clock [s]."""
+        return self._next
+
+    def sleep(self, wake: threading.Event | None = None, hold_s: float = 0.0) -> bool:
         """Wait until the next deadline; returns False when this cycle missed it.
 
         With ``wake``, return as soon as it is set (it is not cleared here): the next cycle
         then runs at once and the schedule restarts from it, so cycles are never further
         apart than ``period_s`` but may be closer (the caller passes the real interval on).
+        With ``hold_s`` too, an event that is not set by the deadline is waited for up to
+        ``hold_s`` longer (the caller expects it just after the deadline); if it comes, the
+        schedule restarts from it, else the cycle runs ``hold_s`` late on the same grid.
         """
         self.cycles += 1
         now = time.perf_counter()
@@ -37,7 +45,7 @@ class Rate:
         if wake is None:
             time.sleep(self._next - now)
             self._next += self.period_s
-        elif wake.wait(self._next - now):
+        elif wake.wait(self._next - now) or (hold_s > 0.0 and wake.wait(hold_s)):
             self._next = time.perf_counter() + self.period_s
         else:
             self._next += self.period_s
