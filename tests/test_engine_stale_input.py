@@ -9,41 +9,23 @@ from __future__ import annotations
 import threading
 import time
 
-from gulim_console.bridges.mujoco_sim import MujocoSim
-from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.capture.source import SyntheticSource
 from gulim_console.capture.synthetic import SyntheticOperatorConfig
-from gulim_console.stages.bridge import BridgeStage, BridgeStageConfig
 from gulim_console.stages.capture import run_capture
-from gulim_console.stages.engine import EngineConfig, EngineStage
 from gulim_console.stages.runner import in_thread, join_all
-from tests.buslib import free_port
+from tests.simloop import engine_on_sim
 
 
 def test_a_capture_stream_that_stops_halts_each_arm_once_for_stale_input() -> None:
-    bus = open_session(BusConfig(listen=(f"tcp/127.0.0.1:{free_port()}",)))
-    sim = MujocoSim()
-    sim.connect()
-    bridge = BridgeStage(bus, sim, BridgeStageConfig())
-    engine = EngineStage(bus, EngineConfig())
-    stop = threading.Event()
-    threads = [in_thread("bridge", bridge.run, stop), in_thread("engine", engine.run, stop)]
-    try:
+    with engine_on_sim() as rig:
         time.sleep(1.0)
         # No frame yet: waiting for the first one is not a halt of a running stream.
-        assert engine.stale_halts == 0
+        assert rig.engine.stale_halts == 0
         capture_stop = threading.Event()
         source = SyntheticSource(SyntheticOperatorConfig())
-        capture = in_thread("capture", lambda s: run_capture(bus, source, s), capture_stop)
+        capture = in_thread("capture", lambda s: run_capture(rig.bus, source, s), capture_stop)
         time.sleep(1.5)
-        assert engine.stale_halts == 0, "halted while frames were coming"
+        assert rig.engine.stale_halts == 0, "halted while frames were coming"
         assert not join_all([capture], capture_stop)
         time.sleep(0.6)  # the stale-input timeout is 100 ms
-        assert engine.stale_halts == 2  # each arm, once
-    finally:
-        errors = join_all(threads, stop)
-        engine.close()
-        bridge.close()
-        sim.disconnect()
-        bus.close()
-    assert not errors, errors
+        assert rig.engine.stale_halts == 2  # each arm, once

@@ -18,8 +18,8 @@ import pytest
 from gulim_console.bus import keys
 from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.sessions import remap, replay
-from gulim_console.stages.runner import in_thread, join_all
 from tests.buslib import free_port
+from tests.simloop import engine_on_sim
 
 CYCLE_S = 8.0
 """The synthetic pick-and-place, shortened: reach, grasp, move, release, re-index, move back."""
@@ -27,35 +27,17 @@ RECORD_S = 7.0
 
 
 def _record_real_session(path: Path) -> None:
-    from gulim_console.bridges.mujoco_sim import MujocoSim
     from gulim_console.capture.source import SyntheticSource
     from gulim_console.capture.synthetic import SyntheticOperatorConfig
-    from gulim_console.stages.bridge import BridgeStage, BridgeStageConfig
     from gulim_console.stages.capture import run_capture
-    from gulim_console.stages.engine import EngineConfig, EngineStage
     from gulim_console.stages.record import run_record
 
-    bus = open_session(BusConfig(listen=(f"tcp/127.0.0.1:{free_port()}",)))
-    sim = MujocoSim()
-    sim.connect()
-    bridge = BridgeStage(bus, sim, BridgeStageConfig())
-    engine = EngineStage(bus, EngineConfig())
-    stop = threading.Event()
-    threads = [
-        in_thread("record", lambda s: run_record(bus, path, "remap-test", s), stop),
-        in_thread("bridge", bridge.run, stop),
-        in_thread("engine", engine.run, stop),
-    ]
-    time.sleep(1.0)  # engine waiting on the robot, recorder subscribed
-    source = SyntheticSource(SyntheticOperatorConfig(cycle_s=CYCLE_S, transition_s=0.2))
-    threads.append(in_thread("capture", lambda s: run_capture(bus, source, s), stop))
-    time.sleep(RECORD_S)
-    errors = join_all(threads, stop)
-    engine.close()
-    bridge.close()
-    sim.disconnect()
-    bus.close()
-    assert not errors, errors
+    with engine_on_sim() as rig:
+        rig.start("record", lambda s: run_record(rig.bus, path, "remap-test", s))
+        time.sleep(1.0)  # engine waiting on the robot, recorder subscribed
+        source = SyntheticSource(SyntheticOperatorConfig(cycle_s=CYCLE_S, transition_s=0.2))
+        rig.start("capture", lambda s: run_capture(rig.bus, source, s))
+        time.sleep(RECORD_S)
 
 
 @pytest.fixture(scope="module")
