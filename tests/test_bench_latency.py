@@ -44,6 +44,15 @@ def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path, isol
     assert fig["cycles"] > 500
     # The pipeline takes the bare path's route plus the engine's work: it is slower.
     assert fig["e2e_p50_ms"] > fig["bare_hop_p50_ms"] > 0
+    # Stage by stage: each timed, each a part of the whole.
+    for stage in ("to_engine", "engine_wait", "engine_work", "to_bridge", "bare_to_relay",
+                  "bare_to_probe"):  # fmt: skip
+        assert 0 <= fig[f"{stage}_p50_ms"] <= fig[f"{stage}_p99_ms"] <= fig[f"{stage}_max_ms"]
+    assert fig["engine_work_p50_ms"] > 0.05  # both arms' IK and filter take time
+    parts = ("to_engine", "engine_wait", "engine_work", "to_bridge")
+    assert sum(fig[f"{p}_p50_ms"] for p in parts) < 2 * fig["e2e_p50_ms"]
+    assert max(fig[f"{p}_max_ms"] for p in parts) <= fig["e2e_max_ms"] + 1e-9
+    assert fig["bare_to_relay_p50_ms"] < fig["bare_hop_p50_ms"]
     assert 0 < fig["engine_cpu_pct"] < 200
     last = max(os.sched_getaffinity(0))
     assert fig["engine_cpus"] == ([last] if isolate else None)

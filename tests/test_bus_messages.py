@@ -111,3 +111,14 @@ def test_every_key_has_a_schema_in_the_catalog() -> None:
     from gulim_console.bus import catalog
 
     assert set(catalog.SCHEMA_OF_KEY) == set(keys.ALL)
+
+
+def test_targets_from_an_engine_without_stage_stamps_still_decode_with_zeros() -> None:
+    # An engine of the same schema version that predates the stage stamps sends neither
+    # key; the bridge must still take its targets.
+    old = msgspec.msgpack.encode(
+        {"seq": 7, "t_capture_ns": 1, "t_sent_ns": 2, "right": ARM_TARGET, "left": ARM_TARGET,
+         "version": messages.SCHEMA_VERSION}
+    )  # fmt: skip
+    msg = messages.decode(old, messages.JointTargets)
+    assert (msg.seq, msg.t_received_ns, msg.t_cycle_ns) == (7, 0, 0)

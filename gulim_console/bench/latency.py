@@ -11,11 +11,19 @@ over TCP on loopback. This process is a bridge-side probe: it subscribes to
   for the next 4 ms engine cycle, and the cycle's work);
 * ``sent_to_bridge``: ``t_sent_ns`` → arrival (second hop).
 
+The targets' own stamps split it further, stage by stage (``STAGES``): ``to_engine``
+(capture timestamp → the engine's subscriber: the capture stage's encode and put, the
+router, the engine's Zenoh receive), ``engine_wait`` (→ the start of the cycle that reacts:
+the wake-up, or a cycle in progress), ``engine_work`` (→ ``t_sent_ns``: the cycle's work
+up to the targets) and ``to_bridge`` (→ arrival: encode, put, router, receive).
+
 In the same run, the bare Zenoh path is timed as the floor: a source process publishes a
 frame-sized payload at 250 Hz, a relay process answers each one at once with a
 target-sized payload, and the probe times source → router → relay → router → probe. Its
-p99 is ``bare_hop_p99_ms``. The source's loop counts its own missed 4 ms deadlines
-(``bare_loop_missed_cycles``): the floor for the engine's missed cycles on this machine.
+p99 is ``bare_hop_p99_ms``; the relay's stamp splits it into ``bare_to_relay`` and
+``bare_to_probe``, the floors of ``to_engine`` and ``to_bridge``. The source's loop counts
+its own missed 4 ms deadlines (``bare_loop_missed_cycles``): the floor for the engine's
+missed cycles on this machine.
 CPU per process comes from ``/proc/<pid>/stat`` over the measured window; missed cycles
 are the engine's own count (``EngineStatus``).
 """
@@ -47,6 +55,10 @@ RATE_HZ = 250.0
 WARMUP_S = 3.0
 _STAMP = struct.Struct("<qqq")
 """A bare-path payload's head: send time [ns], the source loop's cycles and missed cycles."""
+_REPLY = struct.Struct("<qqqq")
+"""A bare-path reply's head: the payload's head and the relay's receive time [ns]."""
+STAGES = ("to_engine", "engine_wait", "engine_work", "to_bridge", "bare_to_relay", "bare_to_probe")
+"""The stages timed one by one (module docstring); each has ``<stage>_p50/p99/max_ms``."""
 
 
 def _free_port() -> int:
@@ -93,6 +105,7 @@ class Probe:
         self.capture_to_sent_s: list[float] = []
         self.sent_to_bridge_s: list[float] = []
         self.hop_s: list[float] = []
+        self.stage_s: dict[str, list[float]] = {s: [] for s in STAGES}
         self.targets = 0
         self.status: messages.EngineStatus | None = None
         self.source_loop = (0, 0)
@@ -120,14 +133,22 @@ class Probe:
                 self.e2e_s.append((t_ns - msg.t_capture_ns) * 1e-9)
                 self.capture_to_sent_s.append((msg.t_sent_ns - msg.t_capture_ns) * 1e-9)
                 self.sent_to_bridge_s.append((t_ns - msg.t_sent_ns) * 1e-9)
+                if msg.t_received_ns and msg.t_cycle_ns:
+                    st = self.stage_s
+                    st["to_engine"].append((msg.t_received_ns - msg.t_capture_ns) * 1e-9)
+                    st["engine_wait"].append((msg.t_cycle_ns - msg.t_received_ns) * 1e-9)
+                    st["engine_work"].append((msg.t_sent_ns - msg.t_cycle_ns) * 1e-9)
+                    st["to_bridge"].append((t_ns - msg.t_sent_ns) * 1e-9)
 
     def _on_hop(self, sample: zenoh.Sample) -> None:
         t_ns = time.time_ns()
-        t0_ns, cycles, missed = _STAMP.unpack_from(sample.payload.to_bytes())
+        t0_ns, cycles, missed, t_relay_ns = _REPLY.unpack_from(sample.payload.to_bytes())
         with self._lock:
             self.source_loop = (cycles, missed)
             if self.measuring:
                 self.hop_s.append((t_ns - t0_ns) * 1e-9)
+                self.stage_s["bare_to_relay"].append((t_relay_ns - t0_ns) * 1e-9)
+                self.stage_s["bare_to_probe"].append((t_ns - t_relay_ns) * 1e-9)
 
     def _on_status(self, sample: zenoh.Sample) -> None:
         with contextlib.suppress(MessageError):
@@ -189,6 +210,8 @@ class Samples:
     capture_to_sent_s: np.ndarray
     sent_to_bridge_s: np.ndarray
     bare_path_s: np.ndarray
+    stages_s: dict[str, np.ndarray]
+    """Per stage of ``STAGES``."""
 
 
 def run(
@@ -280,6 +303,7 @@ def run(
         np.asarray(probe.capture_to_sent_s),
         np.asarray(probe.sent_to_bridge_s),
         np.asarray(probe.hop_s),
+        {k: np.asarray(v) for k, v in probe.stage_s.items()},
     )
     figures = {
         "duration_s": round(wall, 2),
@@ -310,6 +334,10 @@ def run(
         "rt_priority": rt_priority,
         "engine_cpus": sorted(engine_cpus) if engine_cpus is not None else None,
     }
+    for name, values in probe.stage_s.items():
+        pc = percentiles_us(values)
+        for q in ("p50", "p99", "max"):
+            figures[f"{name}_{q}_ms"] = pc[f"{q}_us"] / 1e3
     return figures, samples
 
 
@@ -342,10 +370,10 @@ def main(
         f"payloads {f['frame_bytes']} B (frame) / {f['target_bytes']} B (targets)",
         f"capture → bridge (e2e)   p50 {f['e2e_p50_ms']:.3f}  p99 {f['e2e_p99_ms']:.3f}  "
         f"max {f['e2e_max_ms']:.3f} ms",
-        f"  capture → engine sent  p50 {f['capture_to_sent_p50_ms']:.3f}  "
-        f"p99 {f['capture_to_sent_p99_ms']:.3f} ms (hop + wait for the 4 ms cycle + work)",
-        f"  engine sent → bridge   p50 {f['sent_to_bridge_p50_ms']:.3f}  "
-        f"p99 {f['sent_to_bridge_p99_ms']:.3f} ms",
+        _stage_line("capture → engine", f, "to_engine", "source → relay", "bare_to_relay"),
+        _stage_line("engine: wake-up", f, "engine_wait"),
+        _stage_line("engine: work", f, "engine_work"),
+        _stage_line("engine → bridge", f, "to_bridge", "relay → probe", "bare_to_probe"),
         f"bare Zenoh path (floor)  p50 {f['bare_hop_p50_ms']:.3f}  p99 {f['bare_hop_p99_ms']:.3f}"
         f"  max {f['bare_hop_max_ms']:.3f} ms; pipeline overhead p99 {f['overhead_p99_ms']:.3f} ms",
         f"engine missed {f['missed_cycles']}/{f['cycles']} 4 ms cycles, "
@@ -367,6 +395,21 @@ def main(
         lines.append(f"plot: {path}")
     emit("latency", f, json_path, lines)
     return 0
+
+
+def _stage_line(
+    label: str, f: dict[str, Any], stage: str, floor_label: str = "", floor: str = ""
+) -> str:
+    line = (
+        f"  {label:<21s}  p50 {f[stage + '_p50_ms']:.3f}  p99 {f[stage + '_p99_ms']:.3f}  "
+        f"max {f[stage + '_max_ms']:.3f} ms"
+    )
+    if floor:
+        line += (
+            f"   (bare {floor_label}: p50 {f[floor + '_p50_ms']:.3f}  "
+            f"p99 {f[floor + '_p99_ms']:.3f})"
+        )
+    return line
 
 
 def _source(endpoint: str, size: int) -> None:
@@ -392,10 +435,11 @@ def _relay(endpoint: str, size: int) -> None:
     stop = stop_event(None)
     session = open_session(BusConfig(connect=(endpoint,), mode="client"))
     pub = session.declare_publisher(keys.BENCH_HOP_OUT)
-    pad = bytes(max(0, size - _STAMP.size))
+    pad = bytes(max(0, size - _REPLY.size))
 
     def on(sample: zenoh.Sample) -> None:
-        pub.put(sample.payload.to_bytes()[: _STAMP.size] + pad)
+        t_ns = time.time_ns()
+        pub.put(_REPLY.pack(*_STAMP.unpack_from(sample.payload.to_bytes()), t_ns) + pad)
 
     sub = session.declare_subscriber(keys.BENCH_HOP_IN, on)
     stop.wait()

@@ -1,9 +1,9 @@
 """The latency benchmark's picture: how often a frame is slower than x, for each path.
 
 A complementary CDF on a log scale shows the median, the p99 and the tail in one view:
-the end-to-end path (capture → bridge), its two parts (capture → engine sent, engine sent
-→ bridge) and the bare Zenoh path over the same router (the floor), with the 2 ms goal and
-the 4 ms cycle drawn.
+the end-to-end path (capture → bridge) and its stages (hop to the engine, the engine's
+wake-up and work, hop to the bridge), the bare Zenoh path over the same router (the floor)
+and its first hop, with the 2 ms goal and the 4 ms cycle drawn.
 """
 
 from __future__ import annotations
@@ -29,17 +29,22 @@ def tail(samples_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def plot_tails(samples: Samples, figures: dict[str, Any], path: Path) -> Path:
-    """Draw the four tails into ``path`` (PNG); returns it."""
+    """Draw the tails into ``path`` (PNG); returns it."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    st = samples.stages_s
+    none = np.zeros(0)
     curves = (
         ("capture → bridge (e2e)", samples.e2e_s, "tab:red", "-"),
-        ("capture → engine sent", samples.capture_to_sent_s, "tab:orange", "--"),
-        ("engine sent → bridge", samples.sent_to_bridge_s, "tab:purple", "--"),
+        ("  capture → engine", st.get("to_engine", none), "tab:orange", "--"),
+        ("  engine: wake-up", st.get("engine_wait", none), "tab:olive", ":"),
+        ("  engine: work", st.get("engine_work", none), "tab:brown", "--"),
+        ("  engine → bridge", st.get("to_bridge", none), "tab:purple", "--"),
         ("bare Zenoh path (floor)", samples.bare_path_s, "tab:blue", "-"),
+        ("  source → relay", st.get("bare_to_relay", none), "tab:cyan", "--"),
     )
     fig, ax = plt.subplots(figsize=(8, 5))
     for label, s, color, ls in curves:

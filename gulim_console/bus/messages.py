@@ -86,6 +86,12 @@ class JointTargets:
     t_sent_ns: int
     right: ArmTarget
     left: ArmTarget
+    t_received_ns: int = 0
+    """When the engine's subscriber received that frame (0: not stamped)."""
+    t_cycle_ns: int = 0
+    """When the engine cycle that computed these targets began (0: not stamped). With
+    ``t_capture_ns`` and ``t_sent_ns``: hop to the engine, wait for the cycle, the cycle's
+    work (``gulim bench latency`` splits the end-to-end latency this way)."""
     version: int = SCHEMA_VERSION
 
 

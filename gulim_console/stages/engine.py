@@ -85,10 +85,13 @@ class _Latest:
         self._on_new = on_new
         self.msg: object | None = None
         self.count = 0
+        self.received_ns = 0
+        """``time_ns`` when the newest message arrived (its callback began)."""
         self.rejected = 0
         self._lock = threading.Lock()
 
     def __call__(self, sample: zenoh.Sample) -> None:
+        t_ns = time.time_ns()
         try:
             msg = messages.decode(sample.payload.to_bytes(), self.kind)
         except MessageError as exc:
@@ -101,12 +104,18 @@ class _Latest:
         with self._lock:
             self.msg = msg
             self.count += 1
+            self.received_ns = t_ns
         if self._on_new is not None:
             self._on_new.set()
 
     def take(self) -> tuple[object | None, int]:
         with self._lock:
             return self.msg, self.count
+
+    def take_stamped(self) -> tuple[object | None, int, int]:
+        """``take`` and the newest message's arrival time (``time_ns``), read together."""
+        with self._lock:
+            return self.msg, self.count, self.received_ns
 
 
 def hand_inputs(
@@ -205,6 +214,7 @@ class EngineStage:
         t0 = time.perf_counter()
         seq = 0
         t_capture_ns = 0
+        t_received_ns = 0
         robot_seen = self.robot.take()[1]
         t_robot_s = 0.0
         robot_silent = False
@@ -214,6 +224,7 @@ class EngineStage:
         t_prev = time.perf_counter() - dt
         while not stop.is_set():
             t_start = time.perf_counter()
+            t_cycle_ns = time.time_ns()
             t_s = t_start - t0
             # The real interval: a frame may start a cycle early. Never more than the
             # period, so a late cycle moves the arm less in wall time, never more.
@@ -272,7 +283,7 @@ class EngineStage:
                     "no robot state for %.0f ms: halting both arms, no targets until it is back",
                     (t_s - t_robot_s) * 1e3,
                 )
-            frame, count = self.frames.take()
+            frame, count, frame_rx_ns = self.frames.take_stamped()
             inputs: dict[str, teleop.HandInput] | None = None
             if count != last_frame_count and isinstance(frame, messages.SkeletonFrame):
                 last_frame_count = count
@@ -282,7 +293,7 @@ class EngineStage:
                         n = len(frame.bone_names)
                         skel = Skeleton(frame.bone_names, frame.parents, np.zeros((n, 3)))
                     inputs = hand_inputs(frame, skel, cfg.elbow_follow)
-                    t_capture_ns = frame.t_capture_ns
+                    t_capture_ns, t_received_ns = frame.t_capture_ns, frame_rx_ns
                     if t_frame_s is not None and t_s > t_frame_s:
                         dt_f = t_s - t_frame_s
                         frame_period_s = (
@@ -311,6 +322,8 @@ class EngineStage:
                             t_sent_ns=time.time_ns(),
                             right=arm_target(arms["r"], force["r"]),
                             left=arm_target(arms["l"], force["l"]),
+                            t_received_ns=t_received_ns,
+                            t_cycle_ns=t_cycle_ns,
                         )
                     )
                 )
