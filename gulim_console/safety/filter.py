@@ -38,13 +38,10 @@ import numpy as np
 from gulim_console.math.quat import F64
 from gulim_console.robot import workcell
 from gulim_console.safety import (
-    acceleration_limit,
     collision,
-    joint_limit,
+    joint_box,
     singularity,
-    step_limit,
     tcp_speed,
-    velocity_limit,
 )
 from gulim_console.safety.codes import SafetyCode
 
@@ -162,8 +159,8 @@ def apply(
         return FilterResult(
             SafetyState(q, np.zeros_like(q), state.kappa), SafetyCode.NON_FINITE_INPUT, math.nan
         )
-    # Plain ufuncs and array methods below, not np.clip / np.any: on (7,) arrays their
-    # Python wrappers cost several times the arithmetic (~100 -> ~35 µs a call).
+    # The joint-space arithmetic runs compiled (joint_box): on (7,) arrays each numpy call
+    # costs more in dispatch than in arithmetic.
     goal = np.asarray(q_goal_rad, float)
     if goal.shape != q.shape or not np.isfinite(goal).all():
         flags |= SafetyCode.NON_FINITE_INPUT
@@ -172,7 +169,7 @@ def apply(
         goal = q
     q_lo = kin.q_min + cfg.joint_margin_rad
     q_hi = kin.q_max - cfg.joint_margin_rad
-    if not v_prev.any() and (goal == q).all() and (q >= q_lo).all() and (q <= q_hi).all():
+    if joint_box.at_rest_on_goal(q, v_prev, goal, q_lo, q_hi):
         # At rest on its goal inside the range (a third of the cycles of a session): every
         # bound below contains 0, so nothing moves and no limit acts; only the clearances
         # (the other arm may have moved) and a missing condition number are computed.
@@ -181,38 +178,13 @@ def apply(
             kappa = singularity.condition_number(kin.jacobian(q))
         clearance = None if surroundings is None else surroundings.clearance(q, cfg.table_top_z_m)
         return FilterResult(SafetyState(q, v_prev, kappa), flags, kappa, clearance)
-    clamped = _clip(goal, q_lo, q_hi)
-    if (clamped != goal).any():
-        flags |= SafetyCode.JOINT_POSITION_LIMIT
-    goal, jumped = step_limit.clamp(q, clamped, cfg.max_relative_target_rad)
-    if jumped:
-        flags |= SafetyCode.STEP_CLAMP
-
     v_max = np.minimum(kin.v_max * cfg.joint_speed_fraction, cfg.max_joint_speed_rad_s)
-    a_max = cfg.max_joint_accel_rad_s2
-    if halt:
-        v_want = np.zeros_like(q)
-    else:
-        # Approach the goal no faster than one can brake to rest on it: no overshoot.
-        e = goal - q
-        e_abs = np.abs(e)
-        v_stop = a_max * (np.sqrt(dt_s * dt_s + 2.0 * e_abs / a_max) - dt_s)
-        v_want = np.sign(e) * np.minimum(e_abs / dt_s, v_stop)
-    v_box_lo, v_box_hi = velocity_limit.bounds(v_max)
-    a_lo, a_hi = acceleration_limit.bounds(v_prev, a_max, dt_s)
-    b_lo, b_hi = joint_limit.braking_velocity_bounds(q, q_lo, q_hi, a_max, dt_s)
-    v = v_want
-    if ((v < v_box_lo) | (v > v_box_hi)).any():
-        flags |= SafetyCode.JOINT_VELOCITY_LIMIT
-    v = _clip(v, v_box_lo, v_box_hi)
-    if ((v < a_lo) | (v > a_hi)).any():
-        flags |= SafetyCode.JOINT_ACCELERATION_LIMIT
-    va_lo, va_hi = np.maximum(v_box_lo, a_lo), np.minimum(v_box_hi, a_hi)
-    lo, hi = np.maximum(va_lo, b_lo), np.minimum(va_hi, b_hi)
-    v = _clip(v, va_lo, va_hi)
-    if ((v < b_lo) | (v > b_hi)).any():
-        flags |= SafetyCode.JOINT_POSITION_LIMIT
-    v = _clip(v, lo, hi)
+    jb = joint_box.box(
+        q, v_prev, goal, q_lo, q_hi, v_max, cfg.max_joint_accel_rad_s2, dt_s,
+        cfg.max_relative_target_rad, halt,
+    )  # fmt: skip
+    flags |= SafetyCode(jb.flags)
+    v, lo, hi = jb.v_rad_s, jb.lo, jb.hi
 
     # Cartesian limits judge the step actually about to be taken (a far goal's chord says
     # little about the next 4 ms), then shorten it; the joint box is re-applied after.
@@ -239,7 +211,7 @@ def apply(
                 else SafetyCode.DECELERATE_FOR_SINGULARITY
             )
             v = s_sing * v
-        v = _clip(v, lo, hi)
+        v = joint_box.rebox(v, 1.0, lo, hi)
     clearance = None
     if surroundings is not None:
         clearance = surroundings.clearance(q, cfg.table_top_z_m)
@@ -250,12 +222,10 @@ def apply(
                 if s_col == 0.0
                 else SafetyCode.DECELERATE_FOR_COLLISION
             )
-            v = _clip(s_col * v, lo, hi)
+            v = joint_box.rebox(v, s_col, lo, hi)
     # Only reachable if the previous state broke the invariant (e.g. a state that did not
     # come from this filter): position and speed win over acceleration.
-    v = _clip(v, np.maximum(v_box_lo, b_lo), np.minimum(v_box_hi, b_hi))
-    q_next = _clip(q + v * dt_s, np.minimum(q, q_lo), np.maximum(q, q_hi))
-    v = (q_next - q) / dt_s
+    q_next, v = joint_box.finish(q, v, jb.keep_lo, jb.keep_hi, q_lo, q_hi, dt_s)
     kappa = singularity.condition_number(kin.jacobian(q_next)) if v.any() else kappa_now
     return FilterResult(SafetyState(q_next, v, kappa), flags, kappa, clearance)
 
