@@ -41,6 +41,18 @@ def _cpus_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _cpu_latency_arg(p: argparse.ArgumentParser, whom: str = "while this stage runs") -> None:
+    p.add_argument(
+        "--cpu-latency-us",
+        type=int,
+        default=None,
+        metavar="US",
+        help=f"{whom}, keep every CPU of the machine in idle states that wake within US µs "
+        "(Linux PM QoS, /dev/cpu_dma_latency; 0: never sleep). Faster, steadier cycles for "
+        "more power; see README, Deployment",
+    )
+
+
 def _bus_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("bus")
     g.add_argument(
@@ -181,6 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _rt_arg(cs)
     _cpus_arg(cs)
+    _cpu_latency_arg(cs)
     _bus_args(cs)
     cn = csub.add_parser("neuron", help="Axis Neuron's live BVH broadcast (TCP, string format)")
     cn.add_argument("--host", default="127.0.0.1", help="Axis Neuron's address")
@@ -195,6 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     cn.add_argument("--rotation-order", default=None, help="Euler order (default YXZ)")
     _rt_arg(cn)
     _cpus_arg(cn)
+    _cpu_latency_arg(cn)
     _bus_args(cn)
     cb = csub.add_parser("bvh", help="play a BVH recording at its frame rate")
     cb.add_argument("file", type=Path, metavar="FILE")
@@ -203,12 +217,14 @@ def build_parser() -> argparse.ArgumentParser:
     cb.add_argument("--unit-m", type=float, default=None, help="metres per file unit")
     _rt_arg(cb)
     _cpus_arg(cb)
+    _cpu_latency_arg(cb)
     _bus_args(cb)
 
     e = sub.add_parser("engine", help="gestures → GuLiM → IK → joint targets at 250 Hz")
     e.add_argument("--rate-hz", type=float, default=None, help="engine rate (default 250 Hz)")
     _rt_arg(e)
     _cpus_arg(e)
+    _cpu_latency_arg(e)
     _bus_args(e)
 
     b = sub.add_parser("bridge", help="a robot: simulation or real YuMi")
@@ -216,6 +232,7 @@ def build_parser() -> argparse.ArgumentParser:
     bs = bsub.add_parser("sim", help="YuMi in MuJoCo, real time, the paper's experiment scene")
     _rt_arg(bs)
     _cpus_arg(bs)
+    _cpu_latency_arg(bs)
     _bus_args(bs)
     be = bsub.add_parser("egm", help="the real YuMi over ABB EGM (UDP), grippers over RWS")
     be.add_argument("--egm-port-left", type=int, default=6511, help="UDP port, left arm")
@@ -228,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _rt_arg(be)
     _cpus_arg(be)
+    _cpu_latency_arg(be)
     _bus_args(be)
 
     cam = sub.add_parser("camera", help="robot camera rendered offscreen, published as JPEG")
@@ -350,6 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="MS",
         help="sleep between frames, as the live engine does between cycles (cold caches)",
     )
+    _cpu_latency_arg(ben, "for the whole run")
     bi = bench_sub.add_parser("ik", help="ArmIK vs TRAC-IK (pytracik): global and tracking")
     bi.add_argument("--json", type=Path, default=None, metavar="FILE")
     bi.add_argument("--n", type=int, default=1000, help="random reachable poses per test")
@@ -378,8 +397,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="DIR",
-        help="draw the latency tails (DIR/latency.png): e2e, its two parts, the bare path",
+        help="draw the latency tails (DIR/latency.png): e2e, its stages, the bare path",
     )
+    _cpu_latency_arg(bl, "for the whole run (every process: the request is machine-wide)")
 
     m = sub.add_parser("model", help="the YuMi model in robots/yumi")
     msub = m.add_subparsers(dest="action", required=True, parser_class=_Parser)
@@ -417,6 +437,12 @@ def _run_stage(ns: argparse.Namespace) -> int:
         from gulim_console.stages import realtime
 
         realtime.enter(ns.rt_priority)  # before the session: its threads inherit it
+    cpu_latency = None
+    if getattr(ns, "cpu_latency_us", None) is not None:
+        from gulim_console.stages.cpu_latency import CpuLatency
+
+        # Held while the stage runs (the kernel also ends it if the process dies).
+        cpu_latency = CpuLatency(ns.cpu_latency_us)
     session = open_session(_bus(ns))
     from gulim_console.stages.heartbeat import Heartbeat
 
@@ -475,6 +501,8 @@ def _run_stage(ns: argparse.Namespace) -> int:
     finally:
         heartbeat.close()
         session.close()
+        if cpu_latency is not None:
+            cpu_latency.release()
     return 0
 
 
@@ -587,7 +615,7 @@ def _dispatch(ns: argparse.Namespace) -> int:
     if ns.command == "bench" and ns.bench == "engine":
         from gulim_console.bench import engine as bench_engine
 
-        return bench_engine.main(ns.json, ns.frames, ns.sleep_ms)
+        return bench_engine.main(ns.json, ns.frames, ns.sleep_ms, ns.cpu_latency_us)
     if ns.command == "bench" and ns.bench == "ik":
         from gulim_console.bench import ik as bench_ik
 
@@ -595,7 +623,9 @@ def _dispatch(ns: argparse.Namespace) -> int:
     if ns.command == "bench" and ns.bench == "latency":
         from gulim_console.bench import latency as bench_latency
 
-        return bench_latency.main(ns.duration, ns.json, ns.rt_priority, ns.plots, ns.isolate_engine)
+        return bench_latency.main(
+            ns.duration, ns.json, ns.rt_priority, ns.plots, ns.isolate_engine, ns.cpu_latency_us
+        )
     if ns.command == "bench":
         raise GulimError(f"benchmark {ns.bench!r} is not wired")  # each bench adds a branch
     if ns.command == "eval":

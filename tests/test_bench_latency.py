@@ -56,5 +56,6 @@ def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path, isol
     assert 0 < fig["engine_cpu_pct"] < 200
     last = max(os.sched_getaffinity(0))
     assert fig["engine_cpus"] == ([last] if isolate else None)
+    assert fig["cpu_latency_us"] is None  # not asked for
     png = tmp_path / "latency.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000

@@ -15,6 +15,7 @@ compare is ``frame_p50_us`` against the 4,000 µs a cycle has.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ from gulim_console.control import teleop
 from gulim_console.kinematics.ik import ArmIK
 from gulim_console.robot import dh
 from gulim_console.stages.capture import to_message
+from gulim_console.stages.cpu_latency import CpuLatency
 from gulim_console.stages.engine import SIDES, arm_target, hand_inputs, step_arms
 
 RATE_HZ = 250.0
@@ -111,12 +113,23 @@ def run(n_frames: int, sleep_ms: float, warmup: int = 250) -> dict[str, Any]:
     }
 
 
-def main(json_path: Path | None, n_frames: int, sleep_ms: float) -> int:
-    fig = run(n_frames, sleep_ms)
+def main(
+    json_path: Path | None, n_frames: int, sleep_ms: float, cpu_latency_us: int | None = None
+) -> int:
+    with contextlib.ExitStack() as held:
+        if cpu_latency_us is not None:
+            held.enter_context(CpuLatency(cpu_latency_us))
+        fig = run(n_frames, sleep_ms)
+    fig["cpu_latency_us"] = cpu_latency_us
     lines = [
         f"{fig['frames']} frames of the synthetic operator at 250 Hz, both arms "
         f"(engaged {100 * fig['engaged_share']:.0f} % of arm-frames), "
-        + (f"{sleep_ms:g} ms sleep between frames" if sleep_ms > 0 else "back to back"),
+        + (f"{sleep_ms:g} ms sleep between frames" if sleep_ms > 0 else "back to back")
+        + (
+            f", CPUs kept awake (PM QoS {cpu_latency_us} µs)"
+            if cpu_latency_us is not None
+            else ""
+        ),
         f"per frame: p50 {fig['frame_p50_us']:.0f}  p99 {fig['frame_p99_us']:.0f}  "
         f"max {fig['frame_max_us']:.0f} µs  (mean {fig['frame_mean_us']:.0f}; "
         f"p50 is {100 * fig['budget_share_p50']:.1f} % of the 4 ms cycle)",

@@ -215,9 +215,15 @@ class Samples:
 
 
 def run(
-    duration_s: float, rt_priority: int = 0, isolate_engine: bool = False
+    duration_s: float,
+    rt_priority: int = 0,
+    isolate_engine: bool = False,
+    cpu_latency_us: int | None = None,
 ) -> tuple[dict[str, Any], Samples]:
     """One measured run; returns the figures and the samples behind them.
+
+    ``cpu_latency_us`` holds a PM QoS request for the run (``stages.cpu_latency``): no CPU
+    of the machine idles in a state slower to leave than that.
 
     ``isolate_engine`` gives the engine a CPU of its own and every other process of the
     run (this one's probe included) the remaining ones, as an engine host would.
@@ -234,6 +240,22 @@ def run(
             "(root, CAP_SYS_NICE or an rtprio limit); pass --rt-priority 0"
         )
     engine_cpus, other_cpus = split_cpus(isolate_engine)
+    with contextlib.ExitStack() as held:
+        if cpu_latency_us is not None:
+            from gulim_console.stages.cpu_latency import CpuLatency
+
+            held.enter_context(CpuLatency(cpu_latency_us))
+        figures, samples = _run(duration_s, rt_priority, engine_cpus, other_cpus)
+    figures["cpu_latency_us"] = cpu_latency_us
+    return figures, samples
+
+
+def _run(
+    duration_s: float,
+    rt_priority: int,
+    engine_cpus: frozenset[int] | None,
+    other_cpus: frozenset[int] | None,
+) -> tuple[dict[str, Any], Samples]:
     frame_bytes, target_bytes = payload_sizes()
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -361,9 +383,10 @@ def main(
     rt_priority: int = 0,
     plots: Path | None = None,
     isolate_engine: bool = False,
+    cpu_latency_us: int | None = None,
 ) -> int:
     """Run the benchmark and print the table; with ``plots``, draw the latency tails there."""
-    f, samples = run(duration_s, rt_priority, isolate_engine)
+    f, samples = run(duration_s, rt_priority, isolate_engine, cpu_latency_us)
     cpu = ", ".join(f"{n} {v:.1f} %" for n, v in f["cpu_pct"].items())
     lines = [
         f"{f['samples']} frames at {f['rate_hz']:.0f} Hz over {f['duration_s']:.0f} s, "
@@ -385,6 +408,11 @@ def main(
         + (
             f"; the engine alone on CPU {','.join(map(str, f['engine_cpus']))}"
             if f["engine_cpus"]
+            else ""
+        )
+        + (
+            f"; CPUs kept awake (PM QoS {f['cpu_latency_us']} µs)"
+            if f["cpu_latency_us"] is not None
             else ""
         ),
     ]

@@ -67,7 +67,12 @@ def plot_tails(samples: Samples, figures: dict[str, Any], path: Path) -> Path:
     ax.set_title(
         f"gulim bench latency: {n:,} frames at 250 Hz over {figures.get('duration_s', 0):.0f} s, "
         + (f"SCHED_FIFO {sched}" if sched else "normal scheduling")
-        + (f", engine alone on CPU {','.join(map(str, cpus))}" if cpus else ""),
+        + (f", engine alone on CPU {','.join(map(str, cpus))}" if cpus else "")
+        + (
+            f", PM QoS {figures['cpu_latency_us']} µs"
+            if figures.get("cpu_latency_us") is not None
+            else ""
+        ),
         fontsize=10,
     )
     ax.grid(True, which="both", alpha=0.3)
