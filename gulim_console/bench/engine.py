@@ -125,11 +125,7 @@ def main(
         f"{fig['frames']} frames of the synthetic operator at 250 Hz, both arms "
         f"(engaged {100 * fig['engaged_share']:.0f} % of arm-frames), "
         + (f"{sleep_ms:g} ms sleep between frames" if sleep_ms > 0 else "back to back")
-        + (
-            f", CPUs kept awake (PM QoS {cpu_latency_us} µs)"
-            if cpu_latency_us is not None
-            else ""
-        ),
+        + (f", CPUs kept awake (PM QoS {cpu_latency_us} µs)" if cpu_latency_us is not None else ""),
         f"per frame: p50 {fig['frame_p50_us']:.0f}  p99 {fig['frame_p99_us']:.0f}  "
         f"max {fig['frame_max_us']:.0f} µs  (mean {fig['frame_mean_us']:.0f}; "
         f"p50 is {100 * fig['budget_share_p50']:.1f} % of the 4 ms cycle)",
