@@ -65,7 +65,7 @@ def plot_tails(samples: Samples, figures: dict[str, Any], path: Path) -> Path:
     sched = figures.get("rt_priority") or 0
     cpus = figures.get("engine_cpus")
     ax.set_title(
-        f"gulim bench latency: {n:,} frames at 250 Hz over {figures.get('duration_s', 0):.0f} s, "
+        f"gulim bench latency: {n:,} frames at 250 Hz over {figures.get('duration_s', 0):.0f} s\n"
         + (f"SCHED_FIFO {sched}" if sched else "normal scheduling")
         + (f", engine alone on CPU {','.join(map(str, cpus))}" if cpus else "")
         + (
