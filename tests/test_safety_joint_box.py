@@ -68,7 +68,9 @@ def test_the_compiled_box_equals_the_limit_modules_composed(
 ) -> None:
     q_lo = np.array(low)
     q_hi = q_lo + np.array(width)
-    got = joint_box.box(q, v_prev, goal, q_lo, q_hi, v_max, a_max, dt, max_rel, halt)
+    got = joint_box.Box(
+        *joint_box.box(q, v_prev, goal, q_lo, q_hi, v_max, a_max, dt, max_rel, halt)
+    )
     v, lo, hi, (keep_lo, keep_hi), flags = reference(
         q, v_prev, goal, q_lo, q_hi, v_max, a_max, dt, max_rel, halt
     )

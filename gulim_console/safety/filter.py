@@ -179,9 +179,11 @@ def apply(
         clearance = None if surroundings is None else surroundings.clearance(q, cfg.table_top_z_m)
         return FilterResult(SafetyState(q, v_prev, kappa), flags, kappa, clearance)
     v_max = np.minimum(kin.v_max * cfg.joint_speed_fraction, cfg.max_joint_speed_rad_s)
-    jb = joint_box.box(
-        q, v_prev, goal, q_lo, q_hi, v_max, cfg.max_joint_accel_rad_s2, dt_s,
-        cfg.max_relative_target_rad, halt,
+    jb = joint_box.Box(
+        *joint_box.box(
+            q, v_prev, goal, q_lo, q_hi, v_max, cfg.max_joint_accel_rad_s2, dt_s,
+            cfg.max_relative_target_rad, halt,
+        )
     )  # fmt: skip
     flags |= SafetyCode(jb.flags)
     v, lo, hi = jb.v_rad_s, jb.lo, jb.hi

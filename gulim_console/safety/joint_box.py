@@ -68,7 +68,7 @@ def at_rest_on_goal(q: F64, v_prev: F64, goal: F64, q_lo: F64, q_hi: F64) -> boo
     ),
     cache=True,
 )
-def _box(
+def box(
     q: F64,
     v_prev: F64,
     goal: F64,
@@ -80,6 +80,18 @@ def _box(
     max_rel: float,
     halt: bool,
 ) -> tuple[F64, F64, F64, F64, F64, int]:
+    """The step towards ``goal`` from ``q`` (velocity ``v_prev``), boxed by the joint limits:
+    the fields of ``Box``, in its order (``Box(*box(...))``).
+
+    Args:
+        q: last target, shape (7,) [rad]; v_prev: its velocity [rad/s].
+        goal: wanted target, finite, shape (7,) [rad].
+        q_lo: lower position bound (limit + margin), q_hi: upper, shape (7,) [rad].
+        v_max: joint speed limits, shape (7,) [rad/s]; a_max: acceleration limit [rad/s²].
+        dt: cycle time [s], > 0.
+        max_rel: largest goal change accepted in one cycle [rad].
+        halt: brake to rest whatever the goal.
+    """
     n = q.shape[0]
     v = np.empty(n)
     lo = np.empty(n)
@@ -126,34 +138,6 @@ def _box(
         v[i] = min(max(w, lo[i]), hi[i])
         keep_lo[i], keep_hi[i] = max(box_lo, b_lo), min(box_hi, b_hi)
     return v, lo, hi, keep_lo, keep_hi, flags
-
-
-def box(
-    q: F64,
-    v_prev: F64,
-    goal: F64,
-    q_lo: F64,
-    q_hi: F64,
-    v_max: F64,
-    a_max: float,
-    dt_s: float,
-    max_relative_target_rad: float,
-    halt: bool,
-) -> Box:
-    """The step towards ``goal`` from ``q`` (velocity ``v_prev``), boxed by the joint limits.
-
-    Args:
-        q: last target, shape (7,) [rad]; v_prev: its velocity [rad/s].
-        goal: wanted target, finite, shape (7,) [rad].
-        q_lo: lower position bound (limit + margin), q_hi: upper, shape (7,) [rad].
-        v_max: joint speed limits, shape (7,) [rad/s]; a_max: acceleration limit [rad/s²].
-        dt_s: cycle time [s], > 0.
-        max_relative_target_rad: largest goal change accepted in one cycle [rad].
-        halt: brake to rest whatever the goal.
-    """
-    return Box(
-        *_box(q, v_prev, goal, q_lo, q_hi, v_max, a_max, dt_s, max_relative_target_rad, halt)
-    )
 
 
 @njit(_V(_V, _F, _V, _V), cache=True)
