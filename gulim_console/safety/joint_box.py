@@ -43,7 +43,7 @@ _F = types.float64
 def _kernel(signature: Any) -> Callable[[Callable[..., Any]], Any]:
     """``njit(signature, cache=True)``; where numba finds nowhere to write its cache (the
     package read-only to this user and no writable home: a service's dynamic user), compiled
-    without it, at every start (about 1.5 s), instead of the stage failing to import. Set
+    without it, at every start (about 1 s), instead of the stage failing to import. Set
     ``NUMBA_CACHE_DIR`` to a writable directory to keep the cache there."""
 
     def compile_(fn: Callable[..., Any]) -> Any:
