@@ -96,8 +96,11 @@ def test_remapping_with_dmm_moves_the_robot_differently_on_the_same_motion(
     right, _ = _remap(recorded, "dmm")
     assert right.samples > 200
     # Until the first re-index both mappings agree (DMM's fixed transform is GuLiM's first
-    # offset); after it DMM takes the gripper back with the hand, GuLiM does not.
-    assert right.max_m > 0.05 and right.final_m > 0.05, right
+    # offset); after it DMM takes the gripper back with the hand, GuLiM does not. Over
+    # runs: max 69-83 mm, final 40-62 mm (where the 7 s recording ends in the slew back
+    # varies with the machine's load), rms 18-23 mm, against rms < 10 mm for the same
+    # mapping re-run (the test above).
+    assert right.max_m > 0.05 and right.final_m > 0.03 and right.rms_m > 0.012, right
     text = remap.summary("dmm", (right, right))
     assert "rms" in text and "mm" in text
 
