@@ -18,7 +18,6 @@ from gulim_console.capture.hands import (
     finger_indicator,
     fingertip_relative_q,
     hand_pose_robot,
-    hand_signals,
 )
 from gulim_console.capture.skeleton import (
     DEFAULT_ROOT_P_M,
@@ -289,44 +288,3 @@ def test_hand_pose_rejects_bad_input() -> None:
         hand_pose_robot(PN59, p[:3], q, "r")
     with pytest.raises(CaptureError, match="side"):
         hand_pose_robot(PN59, p, q, "both")  # type: ignore[arg-type]
-
-
-@settings(max_examples=200, deadline=None)
-@given(
-    st.integers(0, 2**32 - 1),
-    st.floats(0.5, 2.0),
-)
-def test_hand_signals_equal_the_per_hand_functions_and_the_matrix_formula(
-    seed: int, scale: float
-) -> None:
-    # The engine's path (checked once, closed-form indicator, quaternion hand pose) gives
-    # what the paper-literal functions give, for any orientations and non-unit scales.
-    rng = np.random.default_rng(seed)
-    q = rng.normal(size=(len(PN59), 4)) * scale
-    p = rng.normal(size=(len(PN59), 3))
-    signals = hand_signals(PN59, p, q)
-    for side in SIDES:
-        s = signals[side]
-        assert s.z_ind == pytest.approx(finger_indicator(PN59, q, side, "index"), abs=1e-12)
-        assert s.z_mid == pytest.approx(finger_indicator(PN59, q, side, "middle"), abs=1e-12)
-        i = PN59.index(hand_bone(side))
-        R_expected = bvh_to_robot_rotation(quat.to_matrix(q[i])) @ R_FIX[side]
-        np.testing.assert_allclose(quat.to_matrix(s.q_wxyz), R_expected, atol=1e-12)
-        assert s.q_wxyz[0] >= 0.0
-        np.testing.assert_allclose(s.p_m, P_BVH_TO_ROBOT @ p[i], atol=1e-15)
-
-
-def test_hand_signals_reject_what_the_per_hand_functions_reject() -> None:
-    p, q = world_poses(PN59, DEFAULT_ROOT_P_M, identity_rotations(PN59))
-    bad_q = q.copy()
-    bad_q[PN59.index("LeftHandIndex3")] = np.nan
-    bad_p = p.copy()
-    bad_p[0, 0] = np.inf
-    for args, what in (
-        ((p, bad_q), "orientations"),
-        ((bad_p, q), "positions"),
-        ((p, np.zeros_like(q)), "zero quaternion"),
-        ((p, q[:10]), "shape"),
-    ):
-        with pytest.raises(CaptureError, match=what):
-            hand_signals(PN59, *args)

@@ -8,17 +8,10 @@ and held to the kernel bit for bit, on any state, goal and limits.
 
 from __future__ import annotations
 
-import os
-import shutil
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-import gulim_console
 from gulim_console.safety import (
     acceleration_limit,
     joint_box,
@@ -109,32 +102,3 @@ def test_at_rest_on_goal_means_still_on_the_goal_and_inside(q, v_prev, goal) -> 
     for vp, g in ((v_prev, goal), (np.zeros(7), goal), (np.zeros(7), q.copy()), (v_prev, q)):
         want = not vp.any() and (g == q).all() and (q >= q_lo).all() and (q <= q_hi).all()
         assert joint_box.at_rest_on_goal(q, vp, g, q_lo, q_hi) == want
-
-
-def test_without_a_writable_cache_the_kernels_compile_in_memory_and_say_so(tmp_path: Path) -> None:
-    # A service user that can write neither the package's __pycache__ nor a home cache
-    # (numba then finds "no locator"): the stage must still start. Simulated as root too:
-    # a file where each cache directory would go.
-    pkg = tmp_path / "gulim_console"
-    shutil.copytree(Path(gulim_console.__file__).parent, pkg,
-                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
-    (pkg / "safety" / "__pycache__").write_text("not a directory")
-    blocker = tmp_path / "home_is_a_file"
-    blocker.write_text("")
-    env = {k: v for k, v in os.environ.items() if not k.startswith("NUMBA_")}
-    env.update(HOME=str(blocker), XDG_CACHE_HOME=str(blocker), PYTHONPATH=str(tmp_path),
-               PYTHONDONTWRITEBYTECODE="1")  # fmt: skip
-    code = (
-        "import logging, numpy as np; logging.basicConfig()\n"
-        "import gulim_console.safety.joint_box as j\n"
-        f"assert j.__file__.startswith({str(tmp_path)!r}), j.__file__\n"
-        "q = np.zeros(7)\n"
-        "print(j.box(q, q, q + 0.1, q - 2, q + 2, np.ones(7), 12.0, 0.004, 0.35, False)[5])\n"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120, check=False)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    assert "no writable cache directory" in proc.stderr
-    assert int(proc.stdout) == int(
-        SafetyCode.JOINT_VELOCITY_LIMIT | SafetyCode.JOINT_ACCELERATION_LIMIT
-    )

@@ -60,9 +60,6 @@ kept right-handed, so its ``y_M`` points from the thumb towards the little finge
 
 from __future__ import annotations
 
-import math
-from typing import NamedTuple
-
 import numpy as np
 
 from gulim_console.capture.skeleton import Finger, Side, Skeleton, fingertip_bone, hand_bone
@@ -180,48 +177,6 @@ def hand_pose_robot(skel: Skeleton, p_world: F64, q_world: F64, side: Side) -> t
     p = _checked_p(skel, p_world)
     i = skel.index(hand_bone(side))
     return _hand_pose(p[i], q[i], side)
-
-
-class HandSignals(NamedTuple):
-    """What the engine reads of one hand in one frame (see ``hand_signals``)."""
-
-    z_ind: float
-    """Index finger indicator, as ``finger_indicator``."""
-    z_mid: float
-    """Middle finger indicator, as ``finger_indicator``."""
-    p_m: F64
-    """Wrist position in robot axes [m], shape (3,), as ``hand_pose_robot``."""
-    q_wxyz: F64
-    """F_handM in robot axes, wxyz with w >= 0, shape (4,), as ``hand_pose_robot``."""
-
-
-def hand_signals(skel: Skeleton, p_world: F64, q_world: F64) -> dict[Side, HandSignals]:
-    """Both hands' indicators and poses from one frame, the arrays checked once.
-
-    The same values as ``finger_indicator`` and ``hand_pose_robot`` (the engine's 250 Hz
-    path: those check the whole frame on every call, six times a frame). The indicator is
-    computed in closed form: ``canonical(inverse(q_hand) ⊗ q_tip)`` has
-    ``w = |q_hand · q_tip| / (|q_hand| |q_tip|)``, which is ``z`` (module docstring).
-
-    Raises:
-        CaptureError: on wrong shapes, non-finite values or zero quaternions.
-    """
-    q = _checked_q(skel, q_world)
-    p = _checked_p(skel, p_world)
-    out: dict[Side, HandSignals] = {}
-    for side in ("r", "l"):
-        i = skel.index(hand_bone(side))
-        q_hand = q[i]
-        z = [
-            _indicator(q_hand, q[skel.index(fingertip_bone(side, f))]) for f in ("index", "middle")
-        ]
-        p_m, q_m = _hand_pose(p[i], q_hand, side)
-        out[side] = HandSignals(z[0], z[1], p_m, q_m)
-    return out
-
-
-def _indicator(q_hand: F64, q_tip: F64) -> float:
-    return abs(float(q_hand @ q_tip)) / math.sqrt(float(q_hand @ q_hand) * float(q_tip @ q_tip))
 
 
 def _hand_pose(p_hand_bvh: F64, q_hand_bvh: F64, side: Side) -> tuple[F64, F64]:

@@ -16,50 +16,24 @@ agree.
 
 from __future__ import annotations
 
-import logging
 import math
-from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit, types
+from numba import types
 
+from gulim_console.jit import kernel
 from gulim_console.math.quat import F64
 from gulim_console.safety.codes import SafetyCode
-
-log = logging.getLogger(__name__)
 
 _POSITION = int(SafetyCode.JOINT_POSITION_LIMIT)
 _STEP = int(SafetyCode.STEP_CLAMP)
 _VELOCITY = int(SafetyCode.JOINT_VELOCITY_LIMIT)
 _ACCELERATION = int(SafetyCode.JOINT_ACCELERATION_LIMIT)
 
-# Signatures given, so each kernel is compiled (or loaded from the cache) at import, not
-# on its first call in the middle of a cycle.
+# Signatures given (see ``jit``): compiled or loaded from the cache at import.
 _V = types.float64[:]
 _F = types.float64
-
-
-def _kernel(signature: Any) -> Callable[[Callable[..., Any]], Any]:
-    """``njit(signature, cache=True)``; where numba finds nowhere to write its cache (the
-    package read-only to this user and no writable home: a service's dynamic user), compiled
-    without it, at every start (about 1 s), instead of the stage failing to import. Set
-    ``NUMBA_CACHE_DIR`` to a writable directory to keep the cache there."""
-
-    def compile_(fn: Callable[..., Any]) -> Any:
-        try:
-            return njit(signature, cache=True)(fn)
-        except RuntimeError as exc:
-            if "no locator available" not in str(exc):
-                raise
-            log.warning(
-                "numba has no writable cache directory for %s: compiling at every start "
-                "(set NUMBA_CACHE_DIR to keep the cache)",
-                fn.__name__,
-            )
-            return njit(signature)(fn)
-
-    return compile_
 
 
 class Box(NamedTuple):
@@ -79,7 +53,7 @@ class Box(NamedTuple):
     """``SafetyCode`` bits of the limits that acted."""
 
 
-@_kernel(types.boolean(_V, _V, _V, _V, _V))
+@kernel(types.boolean(_V, _V, _V, _V, _V))
 def at_rest_on_goal(q: F64, v_prev: F64, goal: F64, q_lo: F64, q_hi: F64) -> bool:
     """Standing still, on ``goal``, inside ``[q_lo, q_hi]``: no bound can move the arm."""
     for i in range(q.shape[0]):
@@ -88,7 +62,7 @@ def at_rest_on_goal(q: F64, v_prev: F64, goal: F64, q_lo: F64, q_hi: F64) -> boo
     return True
 
 
-@_kernel(
+@kernel(
     types.Tuple((_V, _V, _V, _V, _V, types.int64))(
         _V, _V, _V, _V, _V, _V, _F, _F, _F, types.boolean
     )
@@ -165,7 +139,7 @@ def box(
     return v, lo, hi, keep_lo, keep_hi, flags
 
 
-@_kernel(_V(_V, _F, _V, _V))
+@kernel(_V(_V, _F, _V, _V))
 def rebox(v: F64, scale: float, lo: F64, hi: F64) -> F64:
     """``clip(scale · v, lo, hi)``: a step shortened by a Cartesian limit, boxed again."""
     out = np.empty(v.shape[0])
@@ -174,7 +148,7 @@ def rebox(v: F64, scale: float, lo: F64, hi: F64) -> F64:
     return out
 
 
-@_kernel(types.UniTuple(_V, 2)(_V, _V, _V, _V, _V, _V, _F))
+@kernel(types.UniTuple(_V, 2)(_V, _V, _V, _V, _V, _V, _F))
 def finish(
     q: F64, v: F64, keep_lo: F64, keep_hi: F64, q_lo: F64, q_hi: F64, dt: float
 ) -> tuple[F64, F64]:

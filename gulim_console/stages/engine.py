@@ -15,7 +15,6 @@ dropped and counted (``EngineStatus.bad_frames``); nothing non-finite leaves the
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from dataclasses import dataclass, field, replace
@@ -24,11 +23,10 @@ import numpy as np
 import zenoh
 
 from gulim_console.bus import keys, messages
-from gulim_console.capture import hands
+from gulim_console.capture.frame_signals import frame_signals
 from gulim_console.capture.skeleton import Side, Skeleton
 from gulim_console.control import teleop
 from gulim_console.errors import CaptureError, MessageError
-from gulim_console.kinematics.arm_angle import operator_arm_angle
 from gulim_console.kinematics.ik import ArmIK
 from gulim_console.mapping.gestures import GestureThresholds
 from gulim_console.safety import codes
@@ -128,20 +126,11 @@ def hand_inputs(
     n = len(frame.bone_names)
     p = np.asarray(frame.positions_m, float).reshape(n, 3)
     q = np.asarray(frame.quats_wxyz, float).reshape(n, 4)
-    norms_sq = np.einsum("ij,ij->i", q, q)
-    if not (np.abs(norms_sq - 1.0) < 2e-3).all():  # |q| within 1e-3 of 1; also catches NaN
-        raise CaptureError("frame has non-unit or non-finite quaternions")
-    signals = hands.hand_signals(skel, p, q)
+    signals = frame_signals(skel, p, q, arm_angle=arm_angle, unit=True)
     out: dict[str, teleop.HandInput] = {}
     for s in SIDES:
         h = signals[s]
-        out[s] = teleop.HandInput(
-            z_ind=h.z_ind,
-            z_mid=h.z_mid,
-            p_hand_m=h.p_m,
-            q_hand_wxyz=h.q_wxyz,
-            arm_angle_rad=operator_arm_angle(frame.bone_names, p, s) if arm_angle else math.nan,
-        )
+        out[s] = teleop.HandInput(h.z_ind, h.z_mid, h.p_m, h.q_wxyz, h.arm_angle_rad)
     return out
 
 

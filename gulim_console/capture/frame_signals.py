@@ -1,0 +1,214 @@
+"""What the engine reads of one capture frame, compiled: one kernel call per frame.
+
+For each hand: the index and middle finger indicators (``hands.finger_indicator``), the
+wrist position and the F_handM orientation in robot axes (``hands.hand_pose_robot``) and
+the operator's arm angle (``kinematics.arm_angle.operator_arm_angle``). Those functions
+define and document the values, checking the whole frame on every call; here the frame is
+checked once and everything is computed in one loop over the few bones involved (the
+engine's 250 Hz path: in numpy the same took some 80 µs a frame, most of it the
+dispatch of about a hundred calls on 3- and 4-vectors). A property test holds the two to
+1e-12.
+
+The indicator is computed in closed form: ``canonical(inverse(q_hand) ⊗ q_tip)`` has
+``w = |q_hand · q_tip| / (|q_hand| |q_tip|)``, which is ``z`` (see ``hands``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import types
+
+from gulim_console.capture.hands import P_BVH_TO_ROBOT, R_FIX
+from gulim_console.capture.skeleton import Side, Skeleton, fingertip_bone, hand_bone
+from gulim_console.errors import CaptureError
+from gulim_console.jit import kernel
+from gulim_console.kinematics.arm_angle import NEAR_SINGULAR_SIN
+from gulim_console.math import quat
+from gulim_console.math.quat import F64
+
+SIDES: tuple[Side, Side] = ("r", "l")
+
+_OK, _Q_NOT_FINITE, _P_NOT_FINITE, _Q_ZERO, _Q_NOT_UNIT = range(5)
+_ERRORS = {
+    _Q_NOT_FINITE: "bone orientations contain NaN or infinite values",
+    _P_NOT_FINITE: "bone positions contain NaN or infinite values",
+    _Q_ZERO: "bone orientations contain a zero quaternion",
+    _Q_NOT_UNIT: "frame has non-unit quaternions (|q| more than 1e-3 from 1)",
+}
+_UNIT_TOL_SQ = 2e-3
+"""``| |q|² − 1 |`` allowed with ``unit=True``: |q| within 1e-3 of 1."""
+
+_N_OUT = 10
+"""Per hand: z_ind, z_mid, p (3), q wxyz (4), arm angle."""
+
+
+class HandSignals(NamedTuple):
+    """What the engine reads of one hand in one frame."""
+
+    z_ind: float
+    """Index finger indicator in [0, 1], as ``hands.finger_indicator``."""
+    z_mid: float
+    """Middle finger indicator in [0, 1], as ``hands.finger_indicator``."""
+    p_m: F64
+    """Wrist position in robot axes [m], shape (3,), as ``hands.hand_pose_robot``."""
+    q_wxyz: F64
+    """F_handM in robot axes, wxyz with w >= 0, shape (4,), as ``hands.hand_pose_robot``."""
+    arm_angle_rad: float
+    """The operator's arm angle [rad], as ``operator_arm_angle``; NaN: undefined, not asked
+    for, or the frame has no arm bones."""
+
+
+def frame_signals(
+    skel: Skeleton, p_world: F64, q_world: F64, arm_angle: bool = True, unit: bool = False
+) -> dict[Side, HandSignals]:
+    """Both hands' signals from one frame of world poses (BVH axes).
+
+    Args:
+        skel: the hierarchy the frame belongs to.
+        p_world: world positions of all bones [m], shape (n, 3).
+        q_world: world orientations of all bones, wxyz, shape (n, 4).
+        arm_angle: compute the operator's arm angles (else NaN).
+        unit: also require every quaternion of the frame to be of unit norm (within 1e-3):
+            a live frame's orientations are, and a frame whose are not is corrupt.
+
+    Raises:
+        CaptureError: on wrong shapes, NaN / infinite values, zero quaternions (with
+            ``unit``, non-unit ones), or a skeleton without the hand and finger bones.
+    """
+    n = len(skel)
+    p = np.ascontiguousarray(p_world, dtype=float)
+    q = np.ascontiguousarray(q_world, dtype=float)
+    if q.shape != (n, 4):
+        raise CaptureError(f"orientations must have shape ({n}, 4), got {q.shape}")
+    if p.shape != (n, 3):
+        raise CaptureError(f"positions must have shape ({n}, 3), got {p.shape}")
+    out = np.empty((2, _N_OUT))
+    status = _signals(p, q, _bones(skel.names), _CONST, arm_angle, unit, out)
+    if status != _OK:
+        raise CaptureError(_ERRORS[status])
+    return {
+        s: HandSignals(float(row[0]), float(row[1]), row[2:5], row[5:9], float(row[9]))
+        for s, row in zip(SIDES, out, strict=True)
+    }
+
+
+@functools.lru_cache(maxsize=16)
+def _bones(names: tuple[str, ...]) -> np.ndarray:
+    """Per side: hand, index tip, middle tip, upper arm, forearm (-1: no such bone)."""
+    index = {name: i for i, name in enumerate(names)}
+    rows = []
+    for side in SIDES:
+        prefix = "Right" if side == "r" else "Left"
+        wanted = (hand_bone(side), fingertip_bone(side, "index"), fingertip_bone(side, "middle"))
+        missing = [b for b in wanted if b not in index]
+        if missing:
+            raise CaptureError(f"skeleton has no bone {missing[0]!r}")
+        rows.append(
+            [index[b] for b in wanted]
+            + [index.get(f"{prefix}Arm", -1), index.get(f"{prefix}ForeArm", -1)]
+        )
+    out = np.array(rows, dtype=np.int64)
+    out.flags.writeable = False
+    return out
+
+
+# Rows: the axis relabelling P (3), q_P, then q_P* ⊗ q_fix(side) for each side (``hands``:
+# P R_hand Pᵀ R_fix as quaternions).
+_Q_P = quat.from_matrix(P_BVH_TO_ROBOT)
+_CONST = np.zeros((6, 4))
+_CONST[:3, :3] = P_BVH_TO_ROBOT
+_CONST[3] = _Q_P
+for _k, _side in enumerate(SIDES):
+    _CONST[4 + _k] = quat.multiply(quat.conjugate(_Q_P), quat.from_matrix(R_FIX[_side]))
+_CONST.flags.writeable = False
+
+_M = types.float64[:, ::1]
+_MR = types.Array(types.float64, 2, "C", readonly=True)
+_IR = types.Array(types.int64, 2, "C", readonly=True)
+
+
+@kernel(types.float64(_M, _MR, types.int64, types.int64, types.int64))
+def _sew_down(p: F64, const: F64, i_s: int, i_e: int, i_w: int) -> float:
+    # kinematics.arm_angle.sew_angle(S, W, E - S, DOWN) on the relabelled bone positions.
+    s0 = const[0, 0] * p[i_s, 0] + const[0, 1] * p[i_s, 1] + const[0, 2] * p[i_s, 2]
+    s1 = const[1, 0] * p[i_s, 0] + const[1, 1] * p[i_s, 1] + const[1, 2] * p[i_s, 2]
+    s2 = const[2, 0] * p[i_s, 0] + const[2, 1] * p[i_s, 1] + const[2, 2] * p[i_s, 2]
+    e0 = const[0, 0] * p[i_e, 0] + const[0, 1] * p[i_e, 1] + const[0, 2] * p[i_e, 2]
+    e1 = const[1, 0] * p[i_e, 0] + const[1, 1] * p[i_e, 1] + const[1, 2] * p[i_e, 2]
+    e2 = const[2, 0] * p[i_e, 0] + const[2, 1] * p[i_e, 1] + const[2, 2] * p[i_e, 2]
+    w0 = const[0, 0] * p[i_w, 0] + const[0, 1] * p[i_w, 1] + const[0, 2] * p[i_w, 2]
+    w1 = const[1, 0] * p[i_w, 0] + const[1, 1] * p[i_w, 1] + const[1, 2] * p[i_w, 2]
+    w2 = const[2, 0] * p[i_w, 0] + const[2, 1] * p[i_w, 1] + const[2, 2] * p[i_w, 2]
+    nx, ny, nz = w0 - s0, w1 - s1, w2 - s2
+    length = math.sqrt(nx * nx + ny * ny + nz * nz)
+    if not length > 1e-9:
+        return math.nan
+    nx, ny, nz = nx / length, ny / length, nz / length
+    ex, ey, ez = e0 - s0, e1 - s1, e2 - s2
+    rx, ry, rz = 0.0, 0.0, -1.0
+    e_full = math.sqrt(ex * ex + ey * ey + ez * ez)
+    de, dr = ex * nx + ey * ny + ez * nz, rx * nx + ry * ny + rz * nz
+    ex, ey, ez = ex - de * nx, ey - de * ny, ez - de * nz
+    rx, ry, rz = rx - dr * nx, ry - dr * ny, rz - dr * nz
+    e_len = math.sqrt(ex * ex + ey * ey + ez * ez)
+    r_len = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if not (e_len >= NEAR_SINGULAR_SIN * e_full and r_len >= NEAR_SINGULAR_SIN and e_len > 1e-12):
+        return math.nan
+    cx, cy, cz = ry * ez - rz * ey, rz * ex - rx * ez, rx * ey - ry * ex
+    return math.atan2(nx * cx + ny * cy + nz * cz, rx * ex + ry * ey + rz * ez)
+
+
+@kernel(types.int64(_M, _M, _IR, _MR, types.boolean, types.boolean, _M))
+def _signals(
+    p: F64, q: F64, bones: np.ndarray, const: F64, arm_angle: bool, unit: bool, out: F64
+) -> int:
+    n = q.shape[0]
+    for i in range(n):
+        w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
+        nq = w * w + x * x + y * y + z * z
+        if not math.isfinite(nq):
+            return _Q_NOT_FINITE
+        if not (math.isfinite(p[i, 0]) and math.isfinite(p[i, 1]) and math.isfinite(p[i, 2])):
+            return _P_NOT_FINITE
+        if math.sqrt(nq) < 1e-9:
+            return _Q_ZERO
+        if unit and not abs(nq - 1.0) < _UNIT_TOL_SQ:
+            return _Q_NOT_UNIT
+    for k in range(2):
+        h = bones[k, 0]
+        hw, hx, hy, hz = q[h, 0], q[h, 1], q[h, 2], q[h, 3]
+        hn = hw * hw + hx * hx + hy * hy + hz * hz
+        for f in range(2):
+            t = bones[k, 1 + f]
+            tw, tx, ty, tz = q[t, 0], q[t, 1], q[t, 2], q[t, 3]
+            dot = hw * tw + hx * tx + hy * ty + hz * tz
+            out[k, f] = abs(dot) / math.sqrt(hn * (tw * tw + tx * tx + ty * ty + tz * tz))
+        # Wrist position relabelled: P p.
+        for r in range(3):
+            out[k, 2 + r] = const[r, 0] * p[h, 0] + const[r, 1] * p[h, 1] + const[r, 2] * p[h, 2]
+        # q_P ⊗ q_hand ⊗ (q_P* ⊗ q_fix), normalized, w >= 0.
+        aw, ax, ay, az = const[3, 0], const[3, 1], const[3, 2], const[3, 3]
+        mw = aw * hw - ax * hx - ay * hy - az * hz
+        mx = aw * hx + ax * hw + ay * hz - az * hy
+        my = aw * hy - ax * hz + ay * hw + az * hx
+        mz = aw * hz + ax * hy - ay * hx + az * hw
+        bw, bx, by, bz = const[4 + k, 0], const[4 + k, 1], const[4 + k, 2], const[4 + k, 3]
+        rw = mw * bw - mx * bx - my * by - mz * bz
+        rx = mw * bx + mx * bw + my * bz - mz * by
+        ry = mw * by - mx * bz + my * bw + mz * bx
+        rz = mw * bz + mx * by - my * bx + mz * bw
+        norm = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+        sign = -1.0 if rw / norm < 0.0 else 1.0
+        out[k, 5] = sign * (rw / norm)
+        out[k, 6] = sign * (rx / norm)
+        out[k, 7] = sign * (ry / norm)
+        out[k, 8] = sign * (rz / norm)
+        out[k, 9] = math.nan
+        i_s, i_e = bones[k, 3], bones[k, 4]
+        if arm_angle and i_s >= 0 and i_e >= 0:
+            out[k, 9] = _sew_down(p, const, i_s, i_e, h)
+    return _OK
