@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import zenoh
 from mcap.writer import Writer
 
 from gulim_console.bus import keys, messages
@@ -67,7 +68,11 @@ def test_killed_recorder_leaves_a_file_readable_up_to_its_last_chunk(tmp_path: P
     session = connect(port)
     try:
         assert "writing" in (proc.stdout.readline() if proc.stdout else "")
-        pub = session.declare_publisher(keys.ENGINE_TARGETS)
+        # BLOCK: a burst this fast overflows Zenoh's queue on a loaded machine, and a
+        # sample the bus dropped would read as one the recorder lost (seen in a full run).
+        pub = session.declare_publisher(
+            keys.ENGINE_TARGETS, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         time.sleep(0.5)
         for i in range(1, 6001):  # ~1.3 MB of JSON: several 256 KiB chunks
             pub.put(targets(i))
