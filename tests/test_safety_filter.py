@@ -142,6 +142,10 @@ def test_approaching_singularity_slows_then_stops_but_leaving_is_free(ik: ArmIK)
             goal = q0.copy()
             goal[j] += d
             k1 = singularity.condition_number(ik.jacobian(goal))
+            if abs(k1 - k0) <= 1e-12 * k0:
+                # Joints 1 and 7 leave kappa as it is (the first turns the whole arm, the
+                # last spins the tool about its axis): rounding alone picks the sign.
+                continue
             res = safety.apply(safety.start(q0), goal, DT, cfg, ik)
             if k1 > k0:
                 assert SafetyCode.HALT_FOR_SINGULARITY in res.flags
@@ -200,3 +204,28 @@ def test_an_arm_at_rest_on_its_goal_stays_exactly_there_with_its_clearances(ik: 
     assert again.clearance == model.clearance("r", q, near.q_other_rad, CFG.table_top_z_m)
     assert again.clearance != first.clearance
     assert again.condition_number == first.condition_number
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_the_cached_tcp_and_condition_number_are_those_of_the_last_target(seed: int) -> None:
+    # The filter keeps the TCP position and kappa of each target for the next cycle's
+    # checks; after any run of goals (near and far, halts, at rest) they must be exactly
+    # what the kinematics gives at that target.
+    from gulim_console.safety import singularity
+
+    ik = _ik()
+    rng = np.random.default_rng(seed)
+    state = safety.start(np.array(dh.Q_HOME_RAD["r"]))
+    goal = state.q_rad
+    for _ in range(40):
+        r = rng.uniform()
+        if r < 0.3:
+            goal = state.q_rad + rng.normal(0.0, 0.5, 7)
+        elif r < 0.4:
+            goal = state.q_rad.copy()
+        res = safety.apply(state, goal, DT, CFG, ik, halt=bool(rng.uniform() < 0.1))
+        state = res.state
+        assert state.tcp_m is not None
+        np.testing.assert_array_equal(state.tcp_m, ik.tcp_position(state.q_rad))
+        assert state.kappa == singularity.condition_number(ik.jacobian(state.q_rad))

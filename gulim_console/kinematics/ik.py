@@ -240,6 +240,13 @@ class ArmIK:
         J = pin.getFrameJacobian(self.model, self.data, self._frame, pin.LOCAL_WORLD_ALIGNED)
         return J[:, self._q_idx]
 
+    def tcp_and_jacobian(self, q_chain: F64) -> tuple[F64, F64]:
+        """``tcp_position`` and ``jacobian`` at ``q_chain`` from one kinematics pass."""
+        pin.computeJointJacobians(self.model, self.data, self._to_pin(q_chain))
+        M = pin.updateFramePlacement(self.model, self.data, self._frame)
+        J = pin.getFrameJacobian(self.model, self.data, self._frame, pin.LOCAL_WORLD_ALIGNED)
+        return M.translation.copy(), J[:, self._q_idx]
+
     def _descend(
         self,
         q: F64,

@@ -29,6 +29,7 @@ is passed in, the kinematics is a parameter.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol
@@ -55,6 +56,8 @@ class ArmKinematics(Protocol):
 
     def tcp_position(self, q: F64) -> F64: ...
     def jacobian(self, q: F64) -> F64: ...
+    def tcp_and_jacobian(self, q: F64) -> tuple[F64, F64]: ...
+    def __hash__(self) -> int: ...
 
 
 @dataclass(frozen=True)
@@ -102,6 +105,8 @@ class SafetyState(NamedTuple):
     """Velocity of the last step, shape (7,) [rad/s]."""
     kappa: float = math.nan
     """Condition number at ``q_rad`` (NaN: not computed yet), cached for the next cycle."""
+    tcp_m: F64 | None = None
+    """TCP position at ``q_rad``, shape (3,) [m] (None: not computed yet), cached with it."""
 
 
 class FilterResult(NamedTuple):
@@ -157,7 +162,9 @@ def apply(
     if not (dt_s > 0.0 and math.isfinite(dt_s)):
         # No time passed: nothing may move.
         return FilterResult(
-            SafetyState(q, np.zeros_like(q), state.kappa), SafetyCode.NON_FINITE_INPUT, math.nan
+            SafetyState(q, np.zeros_like(q), state.kappa, state.tcp_m),
+            SafetyCode.NON_FINITE_INPUT,
+            math.nan,
         )
     # The joint-space arithmetic runs compiled (joint_box): on (7,) arrays each numpy call
     # costs more in dispatch than in arithmetic.
@@ -167,18 +174,17 @@ def apply(
         goal = q
     if halt:
         goal = q
-    q_lo = kin.q_min + cfg.joint_margin_rad
-    q_hi = kin.q_max - cfg.joint_margin_rad
+    q_lo, q_hi, v_max = _limits(kin, cfg)
     if joint_box.at_rest_on_goal(q, v_prev, goal, q_lo, q_hi):
         # At rest on its goal inside the range (a third of the cycles of a session): every
         # bound below contains 0, so nothing moves and no limit acts; only the clearances
         # (the other arm may have moved) and a missing condition number are computed.
-        kappa = state.kappa
-        if not math.isfinite(kappa):
-            kappa = singularity.condition_number(kin.jacobian(q))
+        kappa, tcp = state.kappa, state.tcp_m
+        if not math.isfinite(kappa) or tcp is None:
+            tcp, J = kin.tcp_and_jacobian(q)
+            kappa = singularity.condition_number(J)
         clearance = None if surroundings is None else surroundings.clearance(q, cfg.table_top_z_m)
-        return FilterResult(SafetyState(q, v_prev, kappa), flags, kappa, clearance)
-    v_max = np.minimum(kin.v_max * cfg.joint_speed_fraction, cfg.max_joint_speed_rad_s)
+        return FilterResult(SafetyState(q, v_prev, kappa, tcp), flags, kappa, clearance)
     jb = joint_box.Box(
         *joint_box.box(
             q, v_prev, goal, q_lo, q_hi, v_max, cfg.max_joint_accel_rad_s2, dt_s,
@@ -190,12 +196,13 @@ def apply(
 
     # Cartesian limits judge the step actually about to be taken (a far goal's chord says
     # little about the next 4 ms), then shorten it; the joint box is re-applied after.
-    kappa_now = state.kappa
-    if not math.isfinite(kappa_now):
-        kappa_now = singularity.condition_number(kin.jacobian(q))
+    kappa_now, tcp_now = state.kappa, state.tcp_m
+    if not math.isfinite(kappa_now) or tcp_now is None:
+        tcp_now, J = kin.tcp_and_jacobian(q)
+        kappa_now = singularity.condition_number(J)
     if v.any():
         s_tcp = tcp_speed.scale(
-            kin.tcp_position(q), kin.tcp_position(q + v * dt_s), cfg.max_tcp_speed_m_s, dt_s
+            tcp_now, kin.tcp_position(q + v * dt_s), cfg.max_tcp_speed_m_s, dt_s
         )
         if s_tcp < 1.0:
             flags |= SafetyCode.TCP_SPEED_LIMIT
@@ -228,8 +235,22 @@ def apply(
     # Only reachable if the previous state broke the invariant (e.g. a state that did not
     # come from this filter): position and speed win over acceleration.
     q_next, v = joint_box.finish(q, v, jb.keep_lo, jb.keep_hi, q_lo, q_hi, dt_s)
-    kappa = singularity.condition_number(kin.jacobian(q_next)) if v.any() else kappa_now
-    return FilterResult(SafetyState(q_next, v, kappa), flags, kappa, clearance)
+    kappa, tcp = kappa_now, tcp_now
+    if v.any():
+        tcp, J = kin.tcp_and_jacobian(q_next)
+        kappa = singularity.condition_number(J)
+    return FilterResult(SafetyState(q_next, v, kappa, tcp), flags, kappa, clearance)
+
+
+@functools.lru_cache(maxsize=16)
+def _limits(kin: ArmKinematics, cfg: SafetyConfig) -> tuple[F64, F64, F64]:
+    """The position range kept (margin off each limit) and the speed limit, shape (7,) each;
+    the same every cycle for an arm and a configuration, so computed once (shared: never
+    written to; the kernels only read them)."""
+    q_lo = kin.q_min + cfg.joint_margin_rad
+    q_hi = kin.q_max - cfg.joint_margin_rad
+    v_max = np.minimum(kin.v_max * cfg.joint_speed_fraction, cfg.max_joint_speed_rad_s)
+    return q_lo, q_hi, v_max
 
 
 def _clip(x: F64, lo: F64 | float, hi: F64 | float) -> F64:
