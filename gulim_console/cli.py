@@ -400,6 +400,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="draw the latency tails (DIR/latency.png): e2e, its stages, the bare path",
     )
     _cpu_latency_arg(bl, "for the whole run (every process: the request is machine-wide)")
+    bl.add_argument(
+        "--zenoh-config",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="a Zenoh JSON5 file every process of the run opens its session with (e.g. "
+        "docs/latency/zenoh-lowlatency.json5); the run's loopback endpoints replace any it names",
+    )
 
     m = sub.add_parser("model", help="the YuMi model in robots/yumi")
     msub = m.add_subparsers(dest="action", required=True, parser_class=_Parser)
@@ -624,7 +632,13 @@ def _dispatch(ns: argparse.Namespace) -> int:
         from gulim_console.bench import latency as bench_latency
 
         return bench_latency.main(
-            ns.duration, ns.json, ns.rt_priority, ns.plots, ns.isolate_engine, ns.cpu_latency_us
+            ns.duration,
+            ns.json,
+            ns.rt_priority,
+            ns.plots,
+            ns.isolate_engine,
+            ns.cpu_latency_us,
+            ns.zenoh_config,
         )
     if ns.command == "bench":
         raise GulimError(f"benchmark {ns.bench!r} is not wired")  # each bench adds a branch

@@ -25,13 +25,24 @@ def test_the_tail_is_the_share_of_samples_at_least_that_slow(samples: list[float
         assert si == pytest.approx(np.mean(s * 1e3 >= xi))
 
 
+LOWLATENCY = Path(__file__).resolve().parents[1] / "docs" / "latency" / "zenoh-lowlatency.json5"
+
+
 @pytest.mark.e2e
-@pytest.mark.parametrize("isolate", [False, True], ids=["shared-cpus", "engine-isolated"])
-def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path, isolate: bool) -> None:
+@pytest.mark.parametrize(
+    ("isolate", "zenoh_config"),
+    [(False, None), (True, None), (False, LOWLATENCY)],
+    ids=["shared-cpus", "engine-isolated", "lowlatency-transport"],
+)
+def test_a_short_run_times_both_paths_and_draws_their_tails(
+    tmp_path: Path, isolate: bool, zenoh_config: Path | None
+) -> None:
     out = tmp_path / "latency.json"
     proc = subprocess.run(
         [sys.executable, "-m", "gulim_console", "bench", "latency", "--duration", "3",
-         "--json", str(out), "--plots", str(tmp_path)] + (["--isolate-engine"] if isolate else []),
+         "--json", str(out), "--plots", str(tmp_path)]
+        + (["--isolate-engine"] if isolate else [])
+        + (["--zenoh-config", str(zenoh_config)] if zenoh_config else []),
         capture_output=True, text=True, timeout=240, check=False,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -57,5 +68,25 @@ def test_a_short_run_times_both_paths_and_draws_their_tails(tmp_path: Path, isol
     last = max(os.sched_getaffinity(0))
     assert fig["engine_cpus"] == ([last] if isolate else None)
     assert fig["cpu_latency_us"] is None  # not asked for
+    assert fig["zenoh_config"] == (str(zenoh_config) if zenoh_config else None)
     png = tmp_path / "latency.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+@pytest.mark.e2e
+def test_every_process_of_a_run_opens_its_session_with_the_given_zenoh_file(
+    tmp_path: Path,
+) -> None:
+    # Zenoh refuses LowLatency with QoS on: the run must stop at the router, with Zenoh's
+    # reason, rather than measure the default transport in its place.
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{transport: {unicast: {lowlatency: true}}}")
+    proc = subprocess.run(
+        [sys.executable, "-m", "gulim_console", "bench", "latency", "--duration", "3",
+         "--zenoh-config", str(bad)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode != 0
+    assert "router" in proc.stderr and "'qos' and 'lowlatency' options are incompatible" in (
+        proc.stderr
+    ), proc.stderr

@@ -18,12 +18,15 @@ the wake-up, or a cycle in progress), ``engine_work`` (→ ``t_sent_ns``: the cy
 up to the targets) and ``to_bridge`` (→ arrival: encode, put, router, receive).
 
 In the same run, the bare Zenoh path is timed as the floor: a source process publishes a
-frame-sized payload at 250 Hz, a relay process answers each one at once with a
+frame-sized payload at 250 Hz (0.1 % slower, so it meets every moment of the capture's
+cycle in turn, ``SOURCE_RATE_HZ``), a relay process answers each one at once with a
 target-sized payload, and the probe times source → router → relay → router → probe. Its
 p99 is ``bare_hop_p99_ms``; the relay's stamp splits it into ``bare_to_relay`` and
 ``bare_to_probe``, the floors of ``to_engine`` and ``to_bridge``. The source's loop counts
-its own missed 4 ms deadlines (``bare_loop_missed_cycles``): the floor for the engine's
-missed cycles on this machine.
+its own missed deadlines (``bare_loop_missed_cycles``): the floor for the engine's
+missed cycles on this machine. ``--zenoh-config`` gives every process of the run the
+same Zenoh configuration file (transport settings to compare, e.g. the LowLatency
+transport of ``docs/latency/zenoh-lowlatency.json5``).
 CPU per process comes from ``/proc/<pid>/stat`` over the measured window; missed cycles
 are the engine's own count (``EngineStatus``).
 """
@@ -52,6 +55,11 @@ from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.errors import GulimError, MessageError
 
 RATE_HZ = 250.0
+SOURCE_RATE_HZ = RATE_HZ * (1.0 - 1e-3)
+"""The floor's source runs 0.1 % slower than the capture, so its moment in the capture's
+4 ms cycle drifts through the whole cycle every 4 s: at a fixed phase the floor measured
+wherever it happened to fall against the other loops (bare source → relay p50 0.15 ms in
+one 60 s run, 1.06 ms in the next)."""
 WARMUP_S = 3.0
 _STAMP = struct.Struct("<qqq")
 """A bare-path payload's head: send time [ns], the source loop's cycles and missed cycles."""
@@ -219,8 +227,13 @@ def run(
     rt_priority: int = 0,
     isolate_engine: bool = False,
     cpu_latency_us: int | None = None,
+    zenoh_config: Path | None = None,
 ) -> tuple[dict[str, Any], Samples]:
     """One measured run; returns the figures and the samples behind them.
+
+    ``zenoh_config`` is a Zenoh JSON5 file every process of the run opens its session with
+    (router, stages, the floor's source and relay, the probe), e.g. transport settings to
+    compare; the run's own loopback endpoints replace any it names.
 
     ``cpu_latency_us`` holds a PM QoS request for the run (``stages.cpu_latency``): no CPU
     of the machine idles in a state slower to leave than that.
@@ -245,8 +258,9 @@ def run(
             from gulim_console.stages.cpu_latency import CpuLatency
 
             held.enter_context(CpuLatency(cpu_latency_us))
-        figures, samples = _run(duration_s, rt_priority, engine_cpus, other_cpus)
+        figures, samples = _run(duration_s, rt_priority, engine_cpus, other_cpus, zenoh_config)
     figures["cpu_latency_us"] = cpu_latency_us
+    figures["zenoh_config"] = str(zenoh_config) if zenoh_config is not None else None
     return figures, samples
 
 
@@ -255,19 +269,22 @@ def _run(
     rt_priority: int,
     engine_cpus: frozenset[int] | None,
     other_cpus: frozenset[int] | None,
+    zenoh_config: Path | None = None,
 ) -> tuple[dict[str, Any], Samples]:
     frame_bytes, target_bytes = payload_sizes()
     port = _free_port()
     ep = f"tcp/127.0.0.1:{port}"
     gulim = ["-m", "gulim_console"]
     me = ["-m", "gulim_console.bench.latency"]
+    conf = ["--zenoh-config", str(zenoh_config)] if zenoh_config is not None else []
+    client = ["--connect", ep, "--mode", "client", *conf]
     specs = {
-        "router": [*gulim, "router", "--listen", ep],
-        "capture": [*gulim, "capture", "synthetic", "--rate-hz", str(RATE_HZ), "--connect", ep],
-        "engine": [*gulim, "engine", "--connect", ep],
-        "bridge": [*gulim, "bridge", "sim", "--connect", ep],
-        "hop_source": [*me, "source", ep, str(frame_bytes)],
-        "hop_relay": [*me, "relay", ep, str(target_bytes)],
+        "router": [*gulim, "router", "--listen", ep, *conf],
+        "capture": [*gulim, "capture", "synthetic", "--rate-hz", str(RATE_HZ), *client],
+        "engine": [*gulim, "engine", *client],
+        "bridge": [*gulim, "bridge", "sim", *client],
+        "hop_source": [*me, "source", ep, str(frame_bytes), *conf],
+        "hop_relay": [*me, "relay", ep, str(target_bytes), *conf],
     }
     logs = Path(tempfile.mkdtemp(prefix="gulim-bench-latency-"))
     procs: dict[str, subprocess.Popen[bytes]] = {}
@@ -280,7 +297,7 @@ def _run(
             procs[name] = _child(args, logs / f"{name}.log", rt_priority, cpus)
         if other_cpus is not None:
             os.sched_setaffinity(0, other_cpus)  # the probe's Zenoh threads inherit it
-        session = open_session(BusConfig(connect=(ep,), mode="client"))
+        session = open_session(BusConfig(connect=(ep,), mode="client", config_file=zenoh_config))
         probe = Probe(session)
         deadline = time.monotonic() + 90.0
         while probe.targets == 0 or probe.status is None:
@@ -384,9 +401,10 @@ def main(
     plots: Path | None = None,
     isolate_engine: bool = False,
     cpu_latency_us: int | None = None,
+    zenoh_config: Path | None = None,
 ) -> int:
     """Run the benchmark and print the table; with ``plots``, draw the latency tails there."""
-    f, samples = run(duration_s, rt_priority, isolate_engine, cpu_latency_us)
+    f, samples = run(duration_s, rt_priority, isolate_engine, cpu_latency_us, zenoh_config)
     cpu = ", ".join(f"{n} {v:.1f} %" for n, v in f["cpu_pct"].items())
     lines = [
         f"{f['samples']} frames at {f['rate_hz']:.0f} Hz over {f['duration_s']:.0f} s, "
@@ -414,7 +432,8 @@ def main(
             f"; CPUs kept awake (PM QoS {f['cpu_latency_us']} µs)"
             if f["cpu_latency_us"] is not None
             else ""
-        ),
+        )
+        + (f"; Zenoh configuration {f['zenoh_config']}" if f["zenoh_config"] else ""),
     ]
     if plots is not None:
         from gulim_console.bench.latency_plot import plot_tails
@@ -440,28 +459,28 @@ def _stage_line(
     return line
 
 
-def _source(endpoint: str, size: int) -> None:
+def _source(endpoint: str, size: int, config_file: Path | None = None) -> None:
     """Bare-hop source: a ``size``-byte payload stamped with ``time_ns`` at 250 Hz."""
     from gulim_console.stages.rate import Rate
     from gulim_console.stages.runner import stop_event
 
     stop = stop_event(None)
-    session = open_session(BusConfig(connect=(endpoint,), mode="client"))
+    session = open_session(BusConfig(connect=(endpoint,), mode="client", config_file=config_file))
     pub = session.declare_publisher(keys.BENCH_HOP_IN)
     pad = bytes(max(0, size - _STAMP.size))
-    rate = Rate(RATE_HZ)
+    rate = Rate(SOURCE_RATE_HZ)
     while not stop.is_set():
         pub.put(_STAMP.pack(time.time_ns(), rate.cycles, rate.missed) + pad)
         rate.sleep()
     session.close()
 
 
-def _relay(endpoint: str, size: int) -> None:
+def _relay(endpoint: str, size: int, config_file: Path | None = None) -> None:
     """Bare-hop relay: answers every source payload at once with a ``size``-byte one."""
     from gulim_console.stages.runner import stop_event
 
     stop = stop_event(None)
-    session = open_session(BusConfig(connect=(endpoint,), mode="client"))
+    session = open_session(BusConfig(connect=(endpoint,), mode="client", config_file=config_file))
     pub = session.declare_publisher(keys.BENCH_HOP_OUT)
     pad = bytes(max(0, size - _REPLY.size))
 
@@ -480,5 +499,6 @@ if __name__ == "__main__":
     ap.add_argument("role", choices=("source", "relay"))
     ap.add_argument("endpoint")
     ap.add_argument("size", type=int)
+    ap.add_argument("--zenoh-config", type=Path, default=None)
     a = ap.parse_args()
-    (_source if a.role == "source" else _relay)(a.endpoint, a.size)
+    (_source if a.role == "source" else _relay)(a.endpoint, a.size, a.zenoh_config)
