@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -300,3 +301,80 @@ def test_real_axis_export_loads_in_metres_with_the_documented_indicators() -> No
             assert hands.finger_indicator(skel, q[i], side, "index") == pytest.approx(
                 0.880, abs=0.005
             )
+
+
+# --- limits: hostile hierarchies fail while being read -------------------------------------
+def _chain_bvh(levels: int) -> str:
+    """One chain ``levels`` joints deep (a 10,000-deep one is about 840 kB)."""
+    out = ["HIERARCHY", "ROOT Hips", "{", "OFFSET 0 0 0",
+           "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]  # fmt: skip
+    for i in range(1, levels):
+        out += [
+            f"JOINT Joint{i}",
+            "{",
+            "OFFSET 0 1.0 0.0",
+            "CHANNELS 3 Zrotation Xrotation Yrotation",
+        ]
+    out += ["End Site", "{", "OFFSET 0 1 0", "}"] + ["}"] * levels
+    out += ["MOTION", "Frames: 1", "Frame Time: 0.01", " ".join(["0"] * (6 + 3 * (levels - 1)))]
+    return "\n".join(out) + "\n"
+
+
+def test_10000_deep_hierarchy_is_refused_at_the_65th_joint_in_little_memory(
+    tmp_path: Path,
+) -> None:
+    f = tmp_path / "deep.bvh"
+    f.write_text(_chain_bvh(10_000))
+    assert f.stat().st_size > 800_000
+    tracemalloc.start()
+    try:
+        with pytest.raises(
+            bvh.BvhError,
+            match=r"deep\.bvh:258: joint 'Joint64' would be 65 joints deep \(limit 64\)",
+        ):
+            bvh.load(f)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    # The text and its lines, nothing per joint (the unchecked parse took over 1 GB).
+    assert peak < 20e6
+
+
+def test_hierarchy_64_joints_deep_loads() -> None:
+    m = bvh.loads(_chain_bvh(bvh.MAX_DEPTH), unit_m=0.01)
+    assert len(m.skeleton) == 64
+    p, _ = m.world_poses_all()
+    assert p[0, -1, 1] == pytest.approx(0.63)
+
+
+def test_too_many_joints_or_end_sites_are_refused() -> None:
+    def wide(n_joints: int, end_sites_each: int = 0) -> str:
+        ends = "End Site\n{\nOFFSET 0 1 0\n}\n" * end_sites_each
+        joints = "".join(f"JOINT J{i}\n{{\nOFFSET 1 0 0\n{ends}}}\n" for i in range(1, n_joints))
+        motion = "MOTION\nFrames: 1\nFrame Time: 0.01\n0\n"
+        return f"HIERARCHY\nROOT Hips\n{{\nOFFSET 0 0 0\n{joints}}}\n{motion}"
+
+    with pytest.raises(bvh.BvhError, match=r"joint 'J512' is one more than the 512 joints allowed"):
+        bvh.loads(wide(600))
+    with pytest.raises(bvh.BvhError, match=r"End Site: one more than the 512 End Sites allowed"):
+        bvh.loads(wide(300, end_sites_each=2))
+    # 512 joints pass the hierarchy; this file fails later, for having no channels.
+    with pytest.raises(bvh.BvhError, match="frame has values but the hierarchy has no channels"):
+        bvh.loads(wide(512))
+
+
+def test_frames_times_joints_beyond_the_budget_are_refused_before_reading_them() -> None:
+    text = SMALL.replace("Frames: 2", f"Frames: {bvh.MAX_JOINT_FRAMES // 4 + 1}")
+    with pytest.raises(bvh.BvhError, match=r":31: .* more than 16000000 joint poses"):
+        bvh.loads(text, source="long.bvh")
+
+
+def test_real_axis_exports_are_well_within_the_limits() -> None:
+    for name in ("pn_sit_stand_axis.bvh", "pn_axis_fingers.bvh"):
+        if not (DATA_DIR / name).is_file():
+            pytest.skip(f"real recording not available at {DATA_DIR / name}")
+        skel = bvh.load(DATA_DIR / name).skeleton
+        depth = [0] * len(skel)
+        for i, parent in enumerate(skel.parents[1:], start=1):
+            depth[i] = depth[parent] + 1
+        assert len(skel) == 59 and max(depth) + 1 <= 13

@@ -54,9 +54,11 @@ def test_read_times_out_with_none_and_before_connect_raises() -> None:
 
 
 def test_synthetic_frames_are_deterministic_and_publishable() -> None:
-    a = SyntheticSource(SyntheticOperatorConfig(rate_hz=100.0, seed=3))
-    b = SyntheticSource(SyntheticOperatorConfig(rate_hz=100.0, seed=3))
-    direct = SyntheticSource(SyntheticOperatorConfig(rate_hz=100.0, seed=3), wire=False)
+    # 1 Hz: a loaded machine taking over a period between connect and read would make a
+    # paced source skip frame 0 (at 100 Hz, 10 ms were enough to fail this test).
+    a = SyntheticSource(SyntheticOperatorConfig(rate_hz=1.0, seed=3))
+    b = SyntheticSource(SyntheticOperatorConfig(rate_hz=1.0, seed=3))
+    direct = SyntheticSource(SyntheticOperatorConfig(rate_hz=1.0, seed=3), wire=False)
     with a, b, direct:
         fa, fb, fd = a.read(0.5), b.read(0.5), direct.read(0.5)  # frame 0 is due at once
     assert fa is not None and fb is not None and fd is not None

@@ -75,6 +75,44 @@ def test_parser_never_fails_except_with_stream_error(text: str) -> None:
     assert np.all(np.isfinite(f.values))
 
 
+def test_frame_with_a_huge_value_count_is_refused_before_any_conversion() -> None:
+    # Within the splitter's limit: the count is checked before a single float is parsed
+    # (tokens that are not numbers, to show it).
+    text = "0 Avatar00 " + " ".join(["x"] * 8000)
+    with pytest.raises(neuron.StreamError, match="count: 8000 floats"):
+        neuron.parse_frame(text)
+    # A million values: the splitter drops it unread, a direct caller is refused by length.
+    huge = "0 Avatar00 " + " ".join(["1"] * 1_000_000)
+    with pytest.raises(neuron.StreamError, match="overlong: frame of 2000010 characters"):
+        neuron.parse_frame(huge)
+    decoder = neuron.StreamDecoder(neuron.StreamLayout())
+    good = neuron.format_frame(_tpose_values())
+    items = list(decoder.feed(huge.encode() + b" ||\n" + good))
+    assert [i.split(":")[0] if isinstance(i, str) else "frame" for i in items] == [
+        "overlong",
+        "frame",
+    ]
+
+
+def test_stream_capture_line_with_a_huge_value_count_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "huge.txt"
+    f.write_text("0 " + "1," * 1_000_000 + "\n")
+    with pytest.raises(CaptureError, match=r"huge\.txt:1: more than 354 floats"):
+        neuron.load_stream_capture(f)
+
+
+def test_rotation_floats_per_bone_with_and_without_displacement() -> None:
+    v = np.arange(354.0)
+    rot = neuron.rotation_deg(v)
+    assert rot.shape == (59, 3) and rot[1].tolist() == [9.0, 10.0, 11.0]
+    assert np.shares_memory(rot, v)  # a view: free on the 250 Hz path
+    w = np.arange(180.0)
+    rot = neuron.rotation_deg(w)
+    assert rot[0].tolist() == [3.0, 4.0, 5.0] and rot[1].tolist() == [6.0, 7.0, 8.0]
+    with pytest.raises(neuron.StreamError, match="count: 7"):
+        neuron.rotation_deg(np.zeros(7))
+
+
 def test_layout_poses_the_tpose_with_and_without_displacement() -> None:
     layout = neuron.StreamLayout()
     p, q = layout.world_pose(_tpose_values(True))

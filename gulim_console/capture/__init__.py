@@ -1,8 +1,10 @@
 """Operator capture: the Perception Neuron skeleton, hand frames, sources of frames.
 
 Pure code (no I/O, no clock): the skeleton template and its forward kinematics
-(:mod:`.skeleton`), gesture indicators and the hand pose in robot axes (:mod:`.hands`), a
-deterministic human-like operator (:mod:`.synthetic`) and its motor profiles
+(:mod:`.skeleton`), whether a frame is a human body at all (:mod:`.plausibility`, the
+capture stage's gate for every source), gesture indicators and the hand pose in robot
+axes (:mod:`.hands`), a deterministic human-like operator (:mod:`.synthetic`) and its
+motor profiles
 (:mod:`.motor_profiles`), BVH parsing (:mod:`.bvh`, which also reads files) and Axis
 Neuron's string broadcast format (:mod:`.axis_format`: encode, ``FrameSplitter``,
 ``parse_frame``, ``StreamLayout``, ``StreamDecoder``). Devices: :mod:`.source` (the
@@ -18,6 +20,12 @@ from gulim_console.capture.hands import (
     finger_indicator,
     fingertip_relative_q,
     hand_pose_robot,
+)
+from gulim_console.capture.plausibility import (
+    PlausibilityBounds,
+    Refusal,
+    check_pose,
+    refused_frames,
 )
 from gulim_console.capture.skeleton import (
     DEFAULT_ROOT_P_M,
@@ -51,12 +59,15 @@ __all__ = [
     "FingerCurls",
     "Phase",
     "PhaseName",
+    "PlausibilityBounds",
+    "Refusal",
     "Side",
     "Skeleton",
     "SyntheticOperator",
     "SyntheticOperatorConfig",
     "bvh_to_robot_position",
     "bvh_to_robot_rotation",
+    "check_pose",
     "finger_chain",
     "finger_indicator",
     "fingertip_bone",
@@ -64,6 +75,7 @@ __all__ = [
     "hand_bone",
     "hand_pose_robot",
     "identity_rotations",
+    "refused_frames",
     "template_for_names",
     "world_poses",
 ]

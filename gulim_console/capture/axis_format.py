@@ -30,7 +30,10 @@ digits (C#'s float formatting): the same precision, printed by another program.
 Bad frames are rejected with a reason and counted, never fatal: wrong float count, a
 token that is not a number, NaN / infinity, non-ASCII bytes, a frame longer than
 :data:`MAX_FRAME_BYTES` without a terminator (over-long), and a frame cut by a dropped
-connection (truncated).
+connection (truncated). The count is checked before any number is converted, and a frame
+is never longer than :data:`MAX_FRAME_BYTES`, so a frame of a million values costs no more
+than a good one. Whether good numbers are a human body (finite but absurd values) is judged
+downstream, by :mod:`gulim_console.capture.plausibility` in the capture stage.
 
 Not implemented: the binary broadcast format (64-byte header with tokens 0xDDFF / 0xEEFF).
 Its header layout is only known from Noitom's SDK header ``NeuronDataReader.h``, which we
@@ -83,9 +86,12 @@ def parse_frame(text: str) -> StreamFrame:
     """Parse one frame (the text before its ``||``).
 
     Raises:
-        StreamError: with the reason (``count: …``, ``number: …``, ``nonfinite: …``,
-            ``header: …``); the text before the colon is the reason's category.
+        StreamError: with the reason (``overlong: …``, ``count: …``, ``number: …``,
+            ``nonfinite: …``, ``header: …``); the text before the colon is the reason's
+            category.
     """
+    if len(text) > MAX_FRAME_BYTES:  # the splitter never yields one; a direct caller might
+        raise StreamError(f"overlong: frame of {len(text)} characters (limit {MAX_FRAME_BYTES})")
     tokens = text.split()
     if len(tokens) < 3:
         raise StreamError(f"header: expected '<index> <name> <floats…>', got {text[:40]!r}")
@@ -104,8 +110,9 @@ def parse_frame(text: str) -> StreamFrame:
     except ValueError:
         bad = next(t for t in tokens[2:] if not _is_float(t))
         raise StreamError(f"number: {bad[:20]!r} is not a number") from None
-    # One sum is cheaper than an elementwise test; NaN or infinity anywhere spoils it.
-    if not math.isfinite(float(values.sum())) and not np.all(np.isfinite(values)):
+    # Elementwise, not "is the sum finite": a sum overflows (and warns) on huge finite
+    # values such as 1e308, which are the plausibility check's to refuse, with a reason.
+    if not np.isfinite(values).all():
         raise StreamError("nonfinite: frame contains NaN or infinite values")
     return StreamFrame(index, tokens[1], values)
 
@@ -174,18 +181,12 @@ class StreamLayout:
         v = np.asarray(values, dtype=float)
         n = v.shape[-1]
         batch = v.shape[:-1]
+        rot = rotation_deg(v)
         if n == FLOATS_WITH_DISPLACEMENT:
-            per_bone = v.reshape(*batch, N_BONES, 6)
-            local_p = per_bone[..., :3] * self.unit_m
-            rot = per_bone[..., 3:]
-        elif n == FLOATS_WITHOUT_DISPLACEMENT:
+            local_p = v.reshape(*batch, N_BONES, 6)[..., :3] * self.unit_m
+        else:
             local_p = np.broadcast_to(self.skeleton.offsets_m, (*batch, N_BONES, 3)).copy()
             local_p[..., 0, :] = v[..., :3] * self.unit_m
-            rot = np.concatenate(
-                [v[..., None, 3:6], v[..., 6:].reshape(*batch, N_BONES - 1, 3)], axis=-2
-            )
-        else:
-            raise StreamError(f"count: {n} floats")
         return local_p, euler_to_quat(rot, self.axes)
 
     def world_pose(self, values: F64) -> tuple[F64, F64]:
@@ -219,6 +220,30 @@ class StreamLayout:
             per_bone[..., 3:] = rot
             return per_bone.reshape(*batch, FLOATS_WITH_DISPLACEMENT)
         return np.concatenate([root, rot.reshape(*batch, 3 * N_BONES)], axis=-1)
+
+
+def rotation_deg(values: F64) -> F64:
+    """The Euler angles [deg] of broadcast frames, per bone in the floats' order.
+
+    Args:
+        values: broadcast floats, shape (..., 354) or (..., 180).
+
+    Returns:
+        Shape (..., 59, 3); a view of ``values`` with displacement (no copy).
+
+    Raises:
+        StreamError: neither float count.
+    """
+    v = np.asarray(values, dtype=float)
+    n = v.shape[-1]
+    batch = v.shape[:-1]
+    if n == FLOATS_WITH_DISPLACEMENT:
+        return v.reshape(*batch, N_BONES, 6)[..., 3:]
+    if n == FLOATS_WITHOUT_DISPLACEMENT:
+        return np.concatenate(
+            [v[..., None, 3:6], v[..., 6:].reshape(*batch, N_BONES - 1, 3)], axis=-2
+        )
+    raise StreamError(f"count: {n} floats")
 
 
 def layout_from_bvh(path: str | Path, unit_m: float = STREAM_UNIT_M) -> StreamLayout:
@@ -356,6 +381,8 @@ def load_stream_capture(path: str | Path) -> tuple[F64, F64]:
         if not line.strip():
             continue
         head, _, rest = line.strip().partition(" ")
+        if rest.count(",") > FLOATS_WITH_DISPLACEMENT + 1:  # before converting a million
+            raise CaptureError(f"{p}:{i}: more than {FLOATS_WITH_DISPLACEMENT} floats")
         try:
             t = float(head)
             vals = np.array([x for x in rest.split(",") if x.strip()], dtype=float)

@@ -28,6 +28,20 @@ with a person's height and the unit among metres (1), centimetres (0.01) and mil
 centimetres (the sit-to-stand recording spans 182 units → 0.01). A hierarchy with no
 extent at all (every offset zero) is taken as metres.
 
+Limits
+------
+Checked while the hierarchy is read, so a hostile file fails at the offending line, in
+time and memory proportional to that line (the parser is a loop with a stack, never
+recursive): at most :data:`MAX_DEPTH` nested joints (a chain ``ROOT`` … deepest joint)
+and :data:`MAX_JOINTS` joints and as many End Sites. Axis Neuron's full skeleton has 59
+joints 13 deep (``Hips`` … ``RightHandMiddle3``). The frames may hold at most
+:data:`MAX_JOINT_FRAMES` joint poses (frames × joints): a joint without channels costs
+memory in every frame without a byte in the file.
+
+Whether the values are a human body (finite but absurd positions and angles) is not the
+parser's business: :mod:`gulim_console.capture.plausibility` judges frames where they are
+played (``BvhFileSource`` refuses a file with no plausible frame).
+
 Errors
 ------
 Every problem in a file raises :class:`BvhError` (a :class:`CaptureError`) whose message
@@ -52,6 +66,14 @@ _POSITIONS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 _UNITS_M = (1.0, 0.01, 0.001)
 _PERSON_HEIGHT_M = 1.7
 
+MAX_DEPTH = 64
+"""Most joints on one chain from the ``ROOT`` down (Axis Neuron: 13)."""
+MAX_JOINTS = 512
+"""Most joints in a hierarchy, and most End Sites (Axis Neuron: 59 joints, 13 End Sites)."""
+MAX_JOINT_FRAMES = 16_000_000
+"""Most frames × joints: about 45 minutes of the 59-joint suit at 100 Hz (some 1.8 GB of
+poses, local and world)."""
+
 
 class BvhError(CaptureError):
     """A BVH file (or text) is malformed; the message names the file and line."""
@@ -72,6 +94,9 @@ class Motion:
         local_q_wxyz: each joint's rotation relative to its parent per frame, shape
             (n_frames, n, 4), read-only.
         source: the file the motion came from (for messages).
+        rotation_deg: each joint's rotation channel values as in the file [deg], in its
+            channel order, 0 where it has fewer than three, shape (n_frames, n, 3),
+            read-only (what a plausibility check of the angles needs).
     """
 
     skeleton: Skeleton
@@ -82,6 +107,7 @@ class Motion:
     local_p_m: F64
     local_q_wxyz: F64
     source: str = "<text>"
+    rotation_deg: F64 | None = None
     _world: list[tuple[F64, F64]] = field(default_factory=list, repr=False)
 
     @property
@@ -107,7 +133,9 @@ class Motion:
             read-only.
         """
         if not self._world:
-            p, q = world_poses_translated(self.skeleton, self.local_p_m, self.local_q_wxyz)
+            # Absurd but finite values (1e308) overflow here; the plausibility check says so.
+            with np.errstate(over="ignore", invalid="ignore"):
+                p, q = world_poses_translated(self.skeleton, self.local_p_m, self.local_q_wxyz)
             p.flags.writeable = False
             q.flags.writeable = False
             self._world.append((p, q))
@@ -120,7 +148,8 @@ class Motion:
         if self._world:
             p, q = self._world[0]
             return p[i], q[i]
-        return world_poses_translated(self.skeleton, self.local_p_m[i], self.local_q_wxyz[i])
+        with np.errstate(over="ignore", invalid="ignore"):
+            return world_poses_translated(self.skeleton, self.local_p_m[i], self.local_q_wxyz[i])
 
     def world_poses(self, i: int) -> dict[str, tuple[F64, F64]]:
         """World pose of every joint in frame ``i``.
@@ -167,7 +196,7 @@ def loads(text: str, unit_m: float | None = None, source: str = "<text>") -> Mot
     lines = text.splitlines()
     joints, end_sites, motion_line = _parse_hierarchy(lines, source)
     n_ch = sum(len(j.channels) for j in joints)
-    frame_time_s, values = _parse_motion(lines, motion_line, n_ch, source)
+    frame_time_s, values = _parse_motion(lines, motion_line, n_ch, len(joints), source)
 
     offsets = np.array([j.offset for j in joints], dtype=float)
     ends = np.array([o for _, o in end_sites], dtype=float).reshape(-1, 3)
@@ -180,6 +209,7 @@ def loads(text: str, unit_m: float | None = None, source: str = "<text>") -> Mot
     local_p = np.broadcast_to(offsets, (n_frames, n, 3)).copy()
     local_q = np.zeros((n_frames, n, 4))
     local_q[..., 0] = 1.0
+    rotation_deg = np.zeros((n_frames, n, 3))
     col = 0
     for k, j in enumerate(joints):
         rot_axes: list[int] = []
@@ -192,10 +222,11 @@ def loads(text: str, unit_m: float | None = None, source: str = "<text>") -> Mot
                 rot_cols.append(col)
             col += 1
         if rot_axes:
+            rotation_deg[:, k, : len(rot_cols)] = values[:, rot_cols]
             local_q[:, k] = euler_to_quat(values[:, rot_cols], tuple(rot_axes))
     local_p *= unit_m
-    local_p.flags.writeable = False
-    local_q.flags.writeable = False
+    for a in (local_p, local_q, rotation_deg):
+        a.flags.writeable = False
     try:
         skel = Skeleton(
             names=tuple(j.name for j in joints),
@@ -213,6 +244,7 @@ def loads(text: str, unit_m: float | None = None, source: str = "<text>") -> Mot
         local_p_m=local_p,
         local_q_wxyz=local_q,
         source=source,
+        rotation_deg=rotation_deg,
     )
 
 
@@ -322,6 +354,7 @@ def _parse_hierarchy(
         return BvhError(f"{source}:{i + 1}: {msg}")
 
     joints: list[_Joint] = []
+    seen_names: set[str] = set()
     end_sites: list[tuple[int, list[float]]] = []
     # Stack of open blocks: joint index, or -2 for an End Site.
     stack: list[int] = []
@@ -362,8 +395,18 @@ def _parse_hierarchy(
                 if not stack or stack[-1] < 0:
                     raise fail(i, "JOINT outside a joint block")
                 parent = stack[-1]
-            if any(j.name == tok[1] for j in joints):
+                # Only joint blocks can be open here (an End Site holds no JOINT).
+                if len(stack) >= MAX_DEPTH:
+                    raise fail(
+                        i,
+                        f"joint {tok[1]!r} would be {len(stack) + 1} joints deep "
+                        f"(limit {MAX_DEPTH})",
+                    )
+            if tok[1] in seen_names:
                 raise fail(i, f"joint name {tok[1]!r} is used twice")
+            if len(joints) >= MAX_JOINTS:
+                raise fail(i, f"joint {tok[1]!r} is one more than the {MAX_JOINTS} joints allowed")
+            seen_names.add(tok[1])
             joints.append(_Joint(tok[1], parent, i + 1))
             pending = ("joint", len(joints) - 1)
         elif head == "End":
@@ -371,6 +414,8 @@ def _parse_hierarchy(
                 raise fail(i, "expected 'End Site'")
             if not stack or stack[-1] < 0:
                 raise fail(i, "End Site outside a joint block")
+            if len(end_sites) >= MAX_JOINTS:
+                raise fail(i, f"End Site: one more than the {MAX_JOINTS} End Sites allowed")
             pending = ("end", stack[-1])
         elif head == "{":
             if pending is None or len(tok) != 1:
@@ -418,7 +463,7 @@ def _parse_hierarchy(
 
 
 def _parse_motion(
-    lines: list[str], motion_line: int, n_channels: int, source: str
+    lines: list[str], motion_line: int, n_channels: int, n_joints: int, source: str
 ) -> tuple[float, F64]:
     def fail(i: int, msg: str) -> BvhError:
         return BvhError(f"{source}:{i + 1}: {msg}")
@@ -444,6 +489,12 @@ def _parse_motion(
         raise fail(li, f"frame count {frames_text!r} is not an integer") from None
     if n_frames < 1:
         raise fail(li, f"frame count must be at least 1, got {n_frames}")
+    if n_frames * n_joints > MAX_JOINT_FRAMES:
+        raise fail(
+            li,
+            f"{n_frames} frames of {n_joints} joints is more than {MAX_JOINT_FRAMES} joint "
+            "poses (limit)",
+        )
     li, ft_text = header("Frame Time:")
     try:
         frame_time_s = float(ft_text)

@@ -35,6 +35,7 @@ from gulim_console.capture.axis_format import (
     layout_from_bvh,
     load_stream_capture,
     parse_frame,
+    rotation_deg,
 )
 from gulim_console.capture.source import CaptureFrame, CaptureSource
 
@@ -59,6 +60,7 @@ __all__ = [
     "layout_from_bvh",
     "load_stream_capture",
     "parse_frame",
+    "rotation_deg",
 ]
 
 log = logging.getLogger(__name__)
@@ -204,6 +206,7 @@ class NeuronStream(CaptureSource):
             decoded.p_world_m,
             decoded.q_world_wxyz,
             decoded.frame.values,
+            rotation_deg(decoded.frame.values),
         )
         try:
             self._queue.put_nowait(item)

@@ -9,11 +9,17 @@ source as stale.
 
 Every source counts what it did in :class:`CaptureStats` (frames delivered, inputs
 rejected with the last reason, reconnects); the capture stage publishes them as
-``CaptureStatus``.
+``CaptureStatus``. Frames carry their Euler channel values (``rotation_deg``) where the
+source has them, so the stage's plausibility check
+(:func:`gulim_console.capture.plausibility.check_pose`) sees the angles as well as the
+pose; the stage counts its refusals in the same stats. A BVH file is checked whole when
+its source is made: one with no plausible frame is refused there.
 """
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
@@ -22,12 +28,20 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gulim_console.capture.axis_format import StreamDecoder
+from gulim_console.capture.axis_format import StreamDecoder, rotation_deg
 from gulim_console.capture.bvh import Motion
+from gulim_console.capture.plausibility import (
+    DEFAULT_BOUNDS,
+    PlausibilityBounds,
+    check_pose,
+    refused_frames,
+)
 from gulim_console.capture.skeleton import PN59, Skeleton
 from gulim_console.capture.synthetic import SyntheticOperator, SyntheticOperatorConfig
 from gulim_console.errors import CaptureError
 from gulim_console.math.quat import F64
+
+log = logging.getLogger(__name__)
 
 
 class CaptureFrame(NamedTuple):
@@ -41,6 +55,9 @@ class CaptureFrame(NamedTuple):
         q_world_wxyz: bone world orientations, wxyz, shape (n, 4).
         raw: the numbers as the source delivered them (live stream: the floats of the
             frame), or ``None``.
+        rotation_deg: the frame's Euler channel values per bone [deg], shape (n, k) (0
+            where a bone has fewer channels), or ``None`` when the source has none (the
+            synthetic operator posed directly).
     """
 
     seq: int
@@ -49,6 +66,7 @@ class CaptureFrame(NamedTuple):
     p_world_m: F64
     q_world_wxyz: F64
     raw: F64 | None = None
+    rotation_deg: F64 | None = None
 
 
 @dataclass
@@ -60,13 +78,20 @@ class CaptureStats:
     last_reject: str = ""
     reconnects: int = 0
     reject_reasons: dict[str, int] = field(default_factory=dict)
+    _lock: threading.Lock = field(
+        default_factory=threading.Lock, init=False, repr=False, compare=False
+    )
 
     def reject(self, reason: str) -> None:
-        """Count one rejected input; ``reason`` is kept as the last one."""
-        self.rejected += 1
-        self.last_reject = reason
+        """Count one rejected input; ``reason`` is kept as the last one.
+
+        Thread-safe: a live stream's receiver thread and the stage both reject.
+        """
         key = reason.split(":", 1)[0]
-        self.reject_reasons[key] = self.reject_reasons.get(key, 0) + 1
+        with self._lock:
+            self.rejected += 1
+            self.last_reject = reason
+            self.reject_reasons[key] = self.reject_reasons.get(key, 0) + 1
 
 
 class CaptureSource(ABC):
@@ -194,12 +219,16 @@ class SyntheticSource(_Paced):
             return None
         t_s = self.operator.frame_time_s(k)
         raw: F64 | None = None
+        rot: F64 | None = None
         if self.wire:
             p, q, raw = self._through_the_wire(t_s)
+            rot = rotation_deg(raw)
         else:
             p, q = self.operator.frame(t_s)
         self.stats.frames += 1
-        return CaptureFrame(self.stats.frames, time.time_ns(), self.operator.skeleton, p, q, raw)
+        return CaptureFrame(
+            self.stats.frames, time.time_ns(), self.operator.skeleton, p, q, raw, rot
+        )
 
     def _through_the_wire(self, t_s: float) -> tuple[F64, F64, F64]:
         decoded = list(self._decoder.feed(self.operator.stream_frame(t_s)))
@@ -213,24 +242,60 @@ class SyntheticSource(_Paced):
 class BvhFileSource(_Paced):
     """A BVH recording played at its frame rate times ``speed``, once or looped.
 
+    Every frame is judged when the source is made (FK of the whole file, then
+    :func:`~gulim_console.capture.plausibility.refused_frames`): a file with no plausible
+    frame is refused at once; one with some is played, those frames refused by the
+    capture stage as they come (``refused`` says which, and a warning names the first).
+
     Args:
         motion: the parsed file (:func:`gulim_console.capture.bvh.load`).
         loop: start again after the last frame instead of finishing.
         speed: playback speed factor (2.0 = twice as fast).
+        bounds: what counts as a human body.
+
+    Raises:
+        CaptureError: a bad ``speed``, or no frame of the file is plausible (the message
+            names the first frame's offending bone).
     """
 
     name = "bvh"
 
-    def __init__(self, motion: Motion, loop: bool = False, speed: float = 1.0) -> None:
+    def __init__(
+        self,
+        motion: Motion,
+        loop: bool = False,
+        speed: float = 1.0,
+        bounds: PlausibilityBounds = DEFAULT_BOUNDS,
+    ) -> None:
         if not (speed > 0.0 and np.isfinite(speed)):
             raise CaptureError(f"playback speed must be positive, got {speed}")
         super().__init__(motion.frame_time_s / speed)
         self.motion = motion
         self.loop = loop
         self._done = False
+        p_all, _ = motion.world_poses_all()  # FK of every frame at once, before the clock
+        self.refused = refused_frames(motion.skeleton, p_all, motion.rotation_deg, bounds)
+        """Per file frame: True where the plausibility check refuses it, shape (F,)."""
+        self.refused.flags.writeable = False
+        if self.refused.any():
+            k = int(np.argmax(self.refused))
+            rot = None if motion.rotation_deg is None else motion.rotation_deg[k]
+            why = f"frame {k}: {check_pose(motion.skeleton, p_all[k], rot, bounds)}"
+            n_bad, n = int(self.refused.sum()), motion.n_frames
+            if n_bad == n:
+                raise CaptureError(
+                    f"{motion.source}: not one of its {n} frames is a plausible body, "
+                    f"nothing to play; first: {why}"
+                )
+            log.warning(
+                "%s: %d of %d frames are not a plausible body and will be dropped; first %s",
+                motion.source,
+                n_bad,
+                n,
+                why,
+            )
 
     def connect(self) -> None:
-        self.motion.world_poses_all()  # FK of every frame at once, before the clock starts
         self._done = False
         super().connect()
 
@@ -250,7 +315,14 @@ class BvhFileSource(_Paced):
             self._done = True
             return None
         p_all, q_all = self.motion.world_poses_all()
+        rot = self.motion.rotation_deg
         self.stats.frames += 1
         return CaptureFrame(
-            self.stats.frames, time.time_ns(), self.motion.skeleton, p_all[k % n], q_all[k % n]
+            self.stats.frames,
+            time.time_ns(),
+            self.motion.skeleton,
+            p_all[k % n],
+            q_all[k % n],
+            None,
+            None if rot is None else rot[k % n],
         )

@@ -4,10 +4,20 @@
 operator served as an emulated Axis Neuron, :func:`make_axis_server`.)
 
 The loop is the same for every source (synthetic operator, BVH file, Axis Neuron stream):
-``source.read(poll)`` → publish the frame; a ``CaptureStatus`` heartbeat goes out at
-``status_hz`` and at once when the input turns stale (no frame for ``stale_after_ms``) or
-fresh again, so a silent stream shows on the bus within ``stale_after_ms + poll_ms``
-(60 ms by default, under the 100 ms the engine needs to halt in time).
+``source.read(poll)`` → judge the frame → publish it; a ``CaptureStatus`` heartbeat goes
+out at ``status_hz`` and at once when the input turns stale (no frame for
+``stale_after_ms``) or fresh again, so a silent stream shows on the bus within
+``stale_after_ms + poll_ms`` (60 ms by default, under the 100 ms the engine needs to halt
+in time).
+
+Judging: every frame of every source passes
+:func:`~gulim_console.capture.plausibility.check_pose` here, the one place all of them go
+through. A frame that is not a human body (hips out of the capture volume, a bone out of
+reach of the hips or too long, an Euler angle past any joint's range, a non-finite
+position) is dropped, counted in the source's ``rejected`` with the reason
+(``implausible: frame <seq>: bone <name>: …``, the latest in ``last_reject``) and logged;
+it does not refresh the input, so a source sending only such frames goes stale and the
+engine halts. The check costs some 10–20 µs a frame.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ import zenoh
 
 from gulim_console.bus import keys, messages
 from gulim_console.capture.axis_server import AxisNeuronServer, AxisServerConfig
+from gulim_console.capture.plausibility import DEFAULT_BOUNDS, PlausibilityBounds, check_pose
 from gulim_console.capture.source import CaptureFrame, CaptureSource, SyntheticSource
 from gulim_console.capture.synthetic import SyntheticOperator, SyntheticOperatorConfig
 from gulim_console.errors import CaptureError
@@ -46,12 +57,14 @@ class CaptureLoopConfig:
         status_hz: heartbeat rate of ``CaptureStatus`` [Hz].
         poll_ms: longest wait in ``source.read`` before the loop looks around [ms].
         stop_when_exhausted: end the loop when a finite source (a file played once) ends.
+        plausibility: what counts as a human body; other frames are dropped and counted.
     """
 
     stale_after_ms: float = 50.0
     status_hz: float = 20.0
     poll_ms: float = 10.0
     stop_when_exhausted: bool = True
+    plausibility: PlausibilityBounds = DEFAULT_BOUNDS
 
 
 def to_message(frame: CaptureFrame, source: str) -> messages.SkeletonFrame:
@@ -66,6 +79,18 @@ def to_message(frame: CaptureFrame, source: str) -> messages.SkeletonFrame:
         positions_m=tuple(frame.p_world_m.ravel().tolist()),
         quats_wxyz=tuple(frame.q_world_wxyz.ravel().tolist()),
     )
+
+
+def implausible(frame: CaptureFrame, bounds: PlausibilityBounds) -> str | None:
+    """Why ``frame`` is not a human body (a reject reason), or ``None`` when it is.
+
+    The reason reads ``implausible: frame <seq>: bone <name>: <what>``.
+    """
+    try:
+        refusal = check_pose(frame.skeleton, frame.p_world_m, frame.rotation_deg, bounds)
+    except CaptureError as exc:  # a malformed frame from a source: refuse it, never crash
+        return f"implausible: frame {frame.seq}: {exc}"
+    return None if refusal is None else f"implausible: frame {frame.seq}: {refusal}"
 
 
 def run_capture(
@@ -84,6 +109,7 @@ def run_capture(
     status_period_s = 1.0 / cfg.status_hz
     poll_s = cfg.poll_ms / 1000.0
     sent = 0
+    refused = 0
     status_seq = 0
     last_frame_t: float | None = None
     next_status_t = 0.0
@@ -115,6 +141,12 @@ def run_capture(
         while not stop.is_set():
             frame = source.read(poll_s)
             now = time.monotonic()
+            if frame is not None and (reason := implausible(frame, cfg.plausibility)):
+                source.stats.reject(reason)
+                refused += 1
+                if refused <= 10 or refused % 1000 == 0:
+                    log.warning("capture: frame refused (%d so far): %s", refused, reason)
+                frame = None
             if frame is not None:
                 pub.put(messages.encode(to_message(frame, source.name)))
                 sent += 1
@@ -136,9 +168,11 @@ def run_capture(
     st = source.stats
     skipped = getattr(source, "skipped", 0)  # paced sources drop a backlog, never burst
     log.info(
-        "capture: %d frames sent, %d inputs rejected, %d reconnects, %d frames skipped (late)",
+        "capture: %d frames sent, %d inputs rejected (%d of them implausible frames), "
+        "%d reconnects, %d frames skipped (late)",
         sent,
         st.rejected,
+        refused,
         st.reconnects,
         skipped,
     )
