@@ -1,7 +1,10 @@
-"""``robot.build`` writes robots/yumi/ deterministically; ``robot.model`` fails helpfully."""
+"""``robot.build`` writes robots/yumi/ as committed (to float precision); ``robot.model``
+fails helpfully."""
 
 from __future__ import annotations
 
+import math
+import re
 import shutil
 from pathlib import Path
 
@@ -17,7 +20,24 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Path]]:
     return out, build.build(out)
 
 
-def test_build_is_byte_identical_to_the_committed_model(
+_NUMBER = re.compile(rb"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _same_to_float_precision(built: bytes, committed: bytes, abs_tol: float) -> str:
+    """'' when the two texts differ only in numbers within ``abs_tol`` (or 1e-9 relative);
+    else where they first differ. numpy, pinocchio and mujoco releases differ in the last
+    digit of a computed float, which must not fail a build on a new machine."""
+    a_nums, b_nums = _NUMBER.findall(built), _NUMBER.findall(committed)
+    if _NUMBER.sub(b"#", built) != _NUMBER.sub(b"#", committed) or len(a_nums) != len(b_nums):
+        return "the text around the numbers differs"
+    for i, (x, y) in enumerate(zip(a_nums, b_nums, strict=True)):
+        fx, fy = float(x), float(y)
+        if not math.isclose(fx, fy, rel_tol=1e-9, abs_tol=abs_tol):
+            return f"number {i}: {x.decode()} built, {y.decode()} committed"
+    return ""
+
+
+def test_build_matches_the_committed_model_to_float_precision(
     built: tuple[Path, list[Path]],
 ) -> None:
     out, written = built
@@ -26,7 +46,17 @@ def test_build_is_byte_identical_to_the_committed_model(
         rel = path.relative_to(out)
         committed = model.MODEL_DIR / rel
         assert committed.is_file(), f"{rel} is not committed; run `gulim model build`"
-        assert path.read_bytes() == committed.read_bytes(), f"{rel} differs from the build"
+        # Meshes are written with six decimals: a rounding may flip the last one.
+        abs_tol = 1.5e-6 if path.suffix == ".obj" else 1e-12
+        why = _same_to_float_precision(path.read_bytes(), committed.read_bytes(), abs_tol)
+        assert not why, f"{rel} differs from the build: {why}"
+
+
+def test_the_comparison_catches_a_changed_value_and_forgives_the_last_digit() -> None:
+    base = b'<origin rpy="0.9792569380617075 0 1.5"/>'
+    assert not _same_to_float_precision(base.replace(b"75", b"78"), base, 1e-12)
+    assert _same_to_float_precision(base.replace(b"0.979", b"0.989"), base, 1e-12)
+    assert _same_to_float_precision(base.replace(b"rpy", b"xyz"), base, 1e-12)
 
 
 def test_build_returns_every_file_it_writes(built: tuple[Path, list[Path]]) -> None:
