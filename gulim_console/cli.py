@@ -222,6 +222,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("engine", help="gestures → GuLiM → IK → joint targets at 250 Hz")
     e.add_argument("--rate-hz", type=float, default=None, help="engine rate (default 250 Hz)")
+    e.add_argument(
+        "--unattended",
+        action="store_true",
+        help="move without an operator lease from a console (runs with no operator on "
+        "purpose; config engine.unattended = true); off, the arms hold unless a console's "
+        "operator holds control",
+    )
     _rt_arg(e)
     _cpus_arg(e)
     _cpu_latency_arg(e)
@@ -271,6 +278,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="operator profiles folder (default ~/.config/gulim/profiles)",
     )
+    co.add_argument(
+        "--allow-share-url",
+        action="store_true",
+        help="let the operator (only) open viser's public share link, a tunnel anyone with "
+        "the URL can use (default: refused for every tab)",
+    )
     _bus_args(co)
 
     rec = sub.add_parser("record", help="record the bus to sessions/<time>-<name>.mcap")
@@ -308,6 +321,22 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", type=Path, default=Path("eval-out"), help="report folder")
     r = sub.add_parser("router", help="a Zenoh router the stages connect to")
     _bus_args(r)
+
+    dep = sub.add_parser("deploy", help="prepare a secured deployment (deploy/README.md)")
+    dep_sub = dep.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    dp = dep_sub.add_parser(
+        "passwords", help="a fresh random password per Zenoh user: passwords.txt + host json5s"
+    )
+    dp.add_argument("--out", type=Path, required=True, metavar="DIR", help="where to write")
+    dp.add_argument(
+        "--from",
+        dest="templates",
+        type=Path,
+        default=Path("deploy"),
+        metavar="DIR",
+        help="the json5 templates (default deploy/)",
+    )
+    dp.add_argument("--force", action="store_true", help="replace files that exist (rotation)")
 
     el = sub.add_parser(
         "elbow", help="joint-limit margins with and without elbow follow, on a recording"
@@ -355,6 +384,20 @@ def build_parser() -> argparse.ArgumentParser:
         default="browser",
         help="supervisors as Chromium tabs (default) or as websocket clients that count "
         "the same updates without drawing them (the console's fan-out without the browsers)",
+    )
+    bco.add_argument(
+        "--estop-presses",
+        type=int,
+        default=20,
+        metavar="N",
+        help="then press the EMERGENCY STOP N times (mouse and Escape key), each timed to "
+        "EStop on the bus (default 20; 0: skip)",
+    )
+    bco.add_argument(
+        "--no-pacing",
+        action="store_true",
+        help="every tab at the console's full scene rate, not paced by its responsiveness "
+        "(to measure what pacing does)",
     )
     ben = bench_sub.add_parser(
         "engine", help="the engine's work on one capture frame, offline, phase by phase"
@@ -423,8 +466,10 @@ def _run_stage(ns: argparse.Namespace) -> int:
     from gulim_console.stages.runner import stop_event
 
     # Configuration errors are reported before anything connects.
-    engine_overrides = [*ns.set] + (
-        [f"engine.rate_hz={ns.rate_hz}"] if ns.command == "engine" and ns.rate_hz else []
+    engine_overrides = (
+        [*ns.set]
+        + ([f"engine.rate_hz={ns.rate_hz}"] if ns.command == "engine" and ns.rate_hz else [])
+        + (["engine.unattended=true"] if getattr(ns, "unattended", False) else [])
     )
     engine_cfg = load(EngineConfig, ns.config, "engine", engine_overrides)
     if ns.command == "router":
@@ -502,8 +547,11 @@ def _run_stage(ns: argparse.Namespace) -> int:
                 port=ns.port,
                 operator_token=ns.operator_token or os.environ.get("GULIM_OPERATOR_TOKEN"),
                 profile_dir=ns.profile_dir,
+                allow_share_url=ns.allow_share_url,
                 # The bench and slow CI machines lengthen it; 1 s is the product's limit.
                 operator_silence_s=float(os.environ.get("GULIM_OPERATOR_SILENCE_S", "1.0")),
+                # Off only to measure what pacing does (gulim bench console --no-pacing).
+                pace_tabs=os.environ.get("GULIM_CONSOLE_PACING", "1") != "0",
             )
             run_console(session, ccfg, stop)
     finally:
@@ -618,7 +666,14 @@ def _dispatch(ns: argparse.Namespace) -> int:
         from gulim_console.bench import console as bench_console
 
         return bench_console.run(
-            ns.clients, ns.duration, ns.json, ns.browser_priority, ns.rt_priority, ns.supervisors
+            ns.clients,
+            ns.duration,
+            ns.json,
+            ns.browser_priority,
+            ns.rt_priority,
+            ns.supervisors,
+            ns.estop_presses,
+            not ns.no_pacing,
         )
     if ns.command == "bench" and ns.bench == "engine":
         from gulim_console.bench import engine as bench_engine
@@ -648,6 +703,17 @@ def _dispatch(ns: argparse.Namespace) -> int:
         return _eval(ns)
     if ns.command == "sessions":
         return _sessions(ns)
+    if ns.command == "deploy":
+        from gulim_console.bus.credentials import DICTIONARY_NAME, write_fresh
+
+        written = write_fresh(ns.templates, ns.out, ns.force)
+        hosts = ", ".join(p.name for u, p in written.items() if u != DICTIONARY_NAME)
+        print(
+            f"wrote {DICTIONARY_NAME} (the router's) and {hosts} (one per host) to {ns.out}, "
+            "each mode 600: copy each json5 to its own host only",
+            flush=True,
+        )
+        return 0
     if ns.command == "model":
         from gulim_console.robot.build import build
         from gulim_console.robot.model import MODEL_DIR

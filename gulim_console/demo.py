@@ -6,6 +6,11 @@ either as child processes connected to it (``isolation="process"``, the default:
 stage has its own interpreter and GIL, so the engine's 4 ms cycle is not starved by the
 simulator or the console) or as threads sharing its session (``"thread"``). It watches the
 bus itself and prints one summary line at the end.
+
+With the console, the arms move only while a tab holds control (the engine's operator
+lease, ``control.presence``): open the page, enter the printed token under "Take control".
+Losing the console does not end the demo: the control stages go on and the engine halts the
+arms by the same rule. ``--no-console`` runs the engine unattended (it says so).
 """
 
 from __future__ import annotations
@@ -145,8 +150,9 @@ def _spawn(args: list[str], endpoint: str, nice: int = 0) -> subprocess.Popen[by
     return subprocess.Popen(cmd, preexec_fn=lambda: _child_setup(nice))
 
 
-OPTIONAL_STAGES = frozenset({"camera", "record"})
-"""Stages whose loss the demo reports and survives."""
+OPTIONAL_STAGES = frozenset({"camera", "record", "console"})
+"""Stages whose loss the demo reports and survives. The console is not in the control path:
+without it the engine hears no operator lease and holds the arms."""
 
 NICE_BACKGROUND = 5
 """CPU priority offset of the stages outside the control path (capture is paced by the
@@ -157,7 +163,8 @@ def _stage_args(cfg: DemoConfig) -> dict[str, tuple[list[str], int]]:
     rt = ["--rt-priority", str(cfg.rt_priority)] if cfg.rt_priority else []
     stages = {
         "bridge": (["bridge", "sim", *rt], 0),
-        "engine": (["engine", *rt], 0),
+        # No console, no operator to hold a lease: the run is unattended on purpose.
+        "engine": (["engine", *rt, *([] if cfg.console else ["--unattended"])], 0),
         # Real-time, the capture is not niced: it feeds the loop, and the operator's
         # browser beside it must not slow its frames (in the bench it halved them).
         "capture": (["capture", "synthetic", *rt], 0 if rt else NICE_BACKGROUND),
@@ -183,8 +190,8 @@ def _run_processes(cfg: DemoConfig, stop: threading.Event) -> int:
             for n, rc in dead.items():
                 print(f"gulim demo: stage {n} exited with status {rc}", file=sys.stderr)
                 del procs[n]
-            # The camera and the recorder are not in the control path: the session goes on
-            # without them. Losing any other stage ends the demo.
+            # The camera, the recorder and the console are not in the control path: the
+            # session goes on without them. Losing any other stage ends the demo.
             if set(dead) - OPTIONAL_STAGES:
                 failed = 1
                 break
@@ -210,7 +217,7 @@ def _run_threads(cfg: DemoConfig, session: zenoh.Session, stop: threading.Event)
     sim = MujocoSim()
     sim.connect()
     bridge = BridgeStage(session, sim, BridgeStageConfig())
-    engine = EngineStage(session, EngineConfig())
+    engine = EngineStage(session, EngineConfig(unattended=not cfg.console))
     threads = [
         in_thread("bridge", bridge.run, stop),
         in_thread("engine", engine.run, stop),
@@ -219,8 +226,19 @@ def _run_threads(cfg: DemoConfig, session: zenoh.Session, stop: threading.Event)
     if cfg.console:
         from gulim_console.console.app import ConsoleConfig, run_console
 
-        ccfg = ConsoleConfig(host=cfg.host, port=cfg.port)
-        threads.append(in_thread("console", lambda s: run_console(session, ccfg, s), stop))
+        ccfg = ConsoleConfig(
+            host=cfg.host, port=cfg.port, operator_token=os.environ.get("GULIM_OPERATOR_TOKEN")
+        )
+        # Its own stop: a console that fails leaves the control stages running (the engine
+        # then hears no operator lease and holds the arms), as with processes.
+        console_stop = threading.Event()
+
+        def _stop_console() -> None:
+            stop.wait()
+            console_stop.set()
+
+        threading.Thread(target=_stop_console, name="console-stop", daemon=True).start()
+        threads.append(in_thread("console", lambda s: run_console(session, ccfg, s), console_stop))
     if cfg.record_dir is not None:
         from gulim_console.stages.record import run_record, session_path
 

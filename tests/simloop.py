@@ -31,13 +31,17 @@ class SimLoop:
 
 
 @contextmanager
-def engine_on_sim() -> Iterator[SimLoop]:
-    """Yields the running rig; on the way out stops every thread and asserts none raised."""
+def engine_on_sim(unattended: bool = True) -> Iterator[SimLoop]:
+    """Yields the running rig; on the way out stops every thread and asserts none raised.
+
+    ``unattended``: the engine moves without an operator lease (these rigs have no console
+    on purpose); False makes it wait for one, as in a deployment.
+    """
     bus = open_session(BusConfig(listen=(f"tcp/127.0.0.1:{free_port()}",)))
     sim = MujocoSim()
     sim.connect()
     bridge = BridgeStage(bus, sim, BridgeStageConfig())
-    engine = EngineStage(bus, EngineConfig())
+    engine = EngineStage(bus, EngineConfig(unattended=unattended))
     loop = SimLoop(bus, engine, threading.Event())
     loop.start("bridge", bridge.run)
     loop.start("engine", engine.run)

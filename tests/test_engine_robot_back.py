@@ -96,7 +96,7 @@ def test_a_robot_back_but_still_moving_gets_no_target_until_it_stops() -> None:
 
     robot = _ScriptedRobot(bus, offset)
     targets = Recorder(bus, keys.ENGINE_TARGETS, JointTargets)
-    engine = EngineStage(bus, EngineConfig())
+    engine = EngineStage(bus, EngineConfig(unattended=True))  # no console: on purpose
     stop = threading.Event()
     threads = [in_thread("engine", engine.run, stop)]
     try:

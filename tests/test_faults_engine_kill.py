@@ -42,7 +42,7 @@ def pipeline() -> Iterator[dict[str, subprocess.Popen[str]]]:
         wait_listening(port)
         procs["bridge"] = _stage("bridge", "sim", "--connect", ep)
         procs["capture"] = _stage("capture", "synthetic", "--connect", ep)
-        procs["engine"] = _stage("engine", "--connect", ep)
+        procs["engine"] = _stage("engine", "--unattended", "--connect", ep)  # no console
         yield procs | {"_port": port}  # type: ignore[operator]
     finally:
         stop_stages(procs.values())

@@ -86,7 +86,7 @@ def test_a_dark_link_to_the_robot_host_holds_the_robot_and_nothing_jumps(robot_h
     try:
         wait_listening(port)
         procs["bridge"] = _stage("bridge", "sim", "--connect", f"tcp/{HOST_IP}:{port}", in_ns=True)
-        procs["engine"] = _stage("engine", "--connect", f"tcp/127.0.0.1:{port}")
+        procs["engine"] = _stage("engine", "--unattended", "--connect", f"tcp/127.0.0.1:{port}")
         procs["capture"] = _stage("capture", "synthetic", "--connect", f"tcp/127.0.0.1:{port}")
         session = connect(port)
         mon = Monitor(session, tally)

@@ -8,10 +8,12 @@ target the engine publishes: seven finite values per arm, inside the joint limit
 joint faster than the safety filter's cap (1.5 rad/s) between consecutive targets (a
 target within 0.02 rad of the measured joints, as after the engine re-seeds from the
 robot, commands no motion and passes); on every robot state: joints inside the limits.
+An operator holds control throughout, from a tab that speaks viser's websocket
+(``tests.socket_operator``): without its lease the engine would hold the arms.
 The tests then inject, in order: NaN and malformed floods, a stalled capture, a killed
-and restarted capture, a frozen console, a cut link to the bridge, a killed and restarted
-bridge, a killed and restarted engine, a killed and restarted router, and a killed
-recorder, and check each fault's own rule
+and restarted capture, a frozen console (SIGSTOP), a killed console (SIGKILL), a cut link
+to the bridge, a killed and restarted bridge, a killed and restarted engine, a killed and
+restarted router, and a killed recorder, and check each fault's own rule
 (halts, no jumps, resume only after a fresh clutch engage, the recording up to the fault).
 The tallies are printed (``-s``) and, with ``GULIM_FAULT_TALLY=FILE``, written as JSON.
 """
@@ -40,6 +42,7 @@ from gulim_console.safety.codes import HALTS, SafetyCode
 from gulim_console.sessions import reader
 from tests.buslib import connect, free_port, wait_listening
 from tests.linkcut import LinkProxy
+from tests.socket_operator import SocketOperator
 from tests.stagelib import spawn_stage, stop_stages
 
 pytestmark = pytest.mark.e2e
@@ -49,6 +52,9 @@ V_CAP_RAD_S = 1.5
 PERIOD_S = 1.0 / 250.0
 INJECTED_SEQ = 10**9
 """Targets the test itself injects carry sequence numbers from here on."""
+TOKEN = "fault-rig-operator-token"
+LEASE_TIMEOUT_S = 0.25
+"""The engine's operator-lease timeout (``control.presence.DEFAULT_TIMEOUT_S``)."""
 
 
 @dataclass
@@ -197,6 +203,7 @@ class Pipeline:
         self.procs["router"] = spawn_stage("router", "--listen", self.ep)
         wait_listening(self.port)
         self.link = LinkProxy(self.port)
+        self.operator: SocketOperator | None = None
         self.start("bridge")
         self.start("engine")
         self.start("capture")
@@ -209,7 +216,11 @@ class Pipeline:
             "bridge": ("bridge", "sim", "--connect", self.link.endpoint),
             "engine": ("engine", "--connect", self.ep),
             "capture": ("capture", "synthetic", "--connect", self.ep),
-            "console": ("console", "--connect", self.ep, "--port", str(self.console_port)),
+            "console": (
+                "console",
+                *("--connect", self.ep, "--port", str(self.console_port)),
+                *("--operator-token", TOKEN),
+            ),
             "record": ("record", "--dir", str(self.record_dir), "--connect", self.ep),
         }[name]
 
@@ -224,7 +235,34 @@ class Pipeline:
     def signal(self, name: str, sig: int) -> None:
         os.kill(self.procs[name].pid, sig)
 
+    def take_control(self) -> None:
+        """An operator tab on the console takes control, and re-arms if it finds the e-stop
+        engaged (the console engages it when it loses its operator)."""
+        if self.operator is not None:
+            self.operator.close()
+        wait_listening(self.console_port, timeout_s=60.0)
+        self.operator = SocketOperator(self.console_port, TOKEN, name="dr-fault")
+        self.operator.take_control(timeout_s=60.0)
+        # The banner follows the robot at 5 Hz: armed only once it has stayed armed for a
+        # second (an e-stop for the tab that just left may still be on its way).
+        deadline = time.monotonic() + 30.0
+        armed_since: float | None = None
+        while time.monotonic() < deadline:
+            html = self.operator.html()
+            if "Armed · e-stop released" in html:
+                armed_since = armed_since or time.monotonic()
+                if time.monotonic() - armed_since > 1.0:
+                    return
+            else:
+                armed_since = None
+                if "E-STOP ENGAGED" in html and not self.operator.disabled("Re-arm"):
+                    self.operator.click("Re-arm")
+            time.sleep(0.1)
+        raise TimeoutError("the console never showed the robot armed")
+
     def close(self) -> None:
+        if self.operator is not None:
+            self.operator.close()
         stop_stages(self.procs.values())
         self.link.close()
 
@@ -236,6 +274,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Pipeline, Mo
     session = connect(pipe.port)
     mon = Monitor(session, tally)
     try:
+        pipe.take_control()
         _wait_moving(mon, timeout_s=90.0)
         yield pipe, mon, tally
     finally:
@@ -393,20 +432,90 @@ def test_killed_capture_halts_and_a_restarted_one_resumes_after_a_fresh_engage(
     _assert_safe(tally)
 
 
-def test_a_frozen_console_does_not_slow_the_engine(rig: tuple[Pipeline, Monitor, Tally]) -> None:
+def _halted_for_no_operator(mon: Monitor, tally: Tally, t_fault: float, name: str) -> None:
+    """The operator's lease lost at ``t_fault``: the engine halts both arms within its lease
+    timeout (plus the 100 ms announcement period), then the targets rest."""
+    no_op = int(SafetyCode.NO_OPERATOR_HALT)
+    t_halt = mon.wait(
+        f"{name}: the engine halting for no operator",
+        lambda: next(
+            (
+                t
+                for t, m in mon.status_since(t_fault)
+                if m.right.safety_flags & no_op and m.left.safety_flags & no_op
+            ),
+            None,
+        ),
+        timeout_s=5.0,
+    )
+    tally.fault(name, f"{name}_halt_flag_ms", 1e3 * (t_halt - t_fault))
+    # 100 ms announcement period + 250 ms timeout + a 33 ms status period + scheduling.
+    assert t_halt - t_fault < LEASE_TIMEOUT_S + 0.1 + 0.5, f"{name}: {t_halt - t_fault:.3f} s"
+    reason = next(m for t, m in mon.status_since(t_halt)).presence
+    assert "no operator" in reason, reason
+
+    def at_rest() -> float | None:
+        now = time.monotonic()
+        window = mon.targets_since(now - 0.3)
+        if now - t_fault < 0.5 or len(window) < 10:
+            return None
+        return now - 0.3 if float(np.abs(_q(window[-1]) - _q(window[0])).max()) < 1e-4 else None
+
+    t_rest = mon.wait(f"{name}: the targets at rest", at_rest, timeout_s=5.0)
+    tally.figures[f"{name}_at_rest_within_ms"] = round(1e3 * (t_rest - t_fault), 1)
+    moved = float(
+        np.abs(_q(mon.targets_since(t_rest)[-1]) - _q(mon.targets_since(t_fault)[0])).max()
+    )
+    tally.figures[f"{name}_moved_after_fault_rad"] = round(moved, 4)
+
+
+def test_a_frozen_console_halts_the_arms_without_slowing_the_engine(
+    rig: tuple[Pipeline, Monitor, Tally],
+) -> None:
     pipe, mon, tally = rig
-    time.sleep(2.0)
+    _wait_moving(mon)
     t0 = time.monotonic()
     before = len(mon.targets_since(t0 - 2.0, t0))
     pipe.signal("console", signal.SIGSTOP)
     try:
-        time.sleep(3.0)
+        _halted_for_no_operator(mon, tally, t0, "console_frozen")
+        time.sleep(max(0.0, t0 + 3.0 - time.monotonic()))
         during = mon.targets_since(t0 + 0.5, t0 + 2.5)
     finally:
         pipe.signal("console", signal.SIGCONT)
-    tally.fault("console_frozen", "console_frozen_target_hz", len(during) / 2.0)
-    # Targets keep their rate (250 Hz; loose bound for the shared machine).
+    tally.figures["console_frozen_target_hz"] = len(during) / 2.0
+    # Held targets keep their rate (250 Hz; loose bound for the shared machine).
     assert len(during) > 0.8 * before and len(during) > 300, (len(during), before)
+    drift = float(np.abs(_q(during[-1]) - _q(during[0])).max())
+    assert drift < 1e-4, f"the arms moved {drift:.5f} rad with the console frozen"
+    # The thawed console found its operator's tab silent for 3 s: the operator takes
+    # control again (re-arming), and each arm waits for a fresh engage.
+    t_back = time.monotonic()
+    pipe.take_control()
+    _resumes_only_after_engage(mon, t_back, "console_frozen")
+    _assert_safe(tally)
+
+
+def test_a_killed_console_halts_the_arms_and_a_new_one_moves_nothing_until_an_operator(
+    rig: tuple[Pipeline, Monitor, Tally],
+) -> None:
+    pipe, mon, tally = rig
+    _wait_moving(mon)
+    t_kill = time.monotonic()  # before the signal: reaping the process takes a while
+    pipe.kill("console")
+    _halted_for_no_operator(mon, tally, t_kill, "console_kill")
+    pipe.start("console")
+    wait_listening(pipe.console_port, timeout_s=60.0)
+    # A console with nobody holding control: the arms stay where they are.
+    t_up = time.monotonic()
+    time.sleep(2.0)
+    held = mon.targets_since(t_up)
+    drift = float(np.abs(_q(held[-1]) - _q(held[0])).max())
+    assert drift < 1e-4, f"the arms moved {drift:.5f} rad with no operator"
+    assert not mon.status_since(t_up)[-1][1].operator_present
+    t_back = time.monotonic()
+    pipe.take_control()
+    _resumes_only_after_engage(mon, t_back, "console_kill")
     _assert_safe(tally)
 
 

@@ -1,17 +1,18 @@
 """The ward's secured bus: the deploy/ configs on a real Zenoh router over TLS on loopback.
 
 A router (``gulim router --zenoh-config deploy/router.json5``) with certificates made by
-``deploy/make-certs.sh`` in a temporary folder, random passwords, and the access control
-of ``deploy/router.json5`` (``default_permission: deny``). Each client opens the matching
-``deploy/<user>.json5`` with the placeholders filled in. Nothing here asserts on time:
-a message that must not arrive is checked after a later, allowed message has arrived.
+``deploy/make-certs.sh`` in a temporary folder, the passwords ``gulim deploy passwords``
+writes (``credentials.write_fresh``), and the access control of ``deploy/router.json5``
+(``default_permission: deny``). Each client opens the ``<user>.json5`` written with them,
+its router name, certificate paths and port pointed at the loopback test. Nothing here
+asserts on time: a message that must not arrive is checked after a later, allowed message
+has arrived.
 """
 
 from __future__ import annotations
 
 import contextlib
 import re
-import secrets
 import shutil
 import subprocess
 import sys
@@ -24,7 +25,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from gulim_console.bus import keys, messages
+from gulim_console.bus import credentials, keys, messages
 from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.errors import BusError
 from tests.buslib import free_port, wait_listening
@@ -56,12 +57,12 @@ class Ward:
         return path
 
 
-def render_deploy(text: str, root: Path, port: int, passwords: dict[str, str]) -> str:
-    """A deploy/ config with its placeholders replaced for a loopback test."""
+def render_deploy(text: str, root: Path, port: int) -> str:
+    """A deploy/ config with its host placeholders replaced for a loopback test (the
+    passwords are already in it: ``write_fresh`` put them there)."""
     text = text.replace("/etc/gulim", str(root))
     text = text.replace("gulim-router.ward.local", "localhost")
-    text = text.replace("0.0.0.0:7447", f"127.0.0.1:{port}").replace(":7447", f":{port}")
-    return re.sub(r"CHANGE-ME-(\w+)", lambda m: passwords[m.group(1)], text)
+    return text.replace("0.0.0.0:7447", f"127.0.0.1:{port}").replace(":7447", f":{port}")
 
 
 def make_certs(out: Path) -> None:
@@ -76,11 +77,14 @@ def make_certs(out: Path) -> None:
 def ward(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Ward]:
     root = tmp_path_factory.mktemp("ward")
     make_certs(root / "tls")
-    passwords = {u: secrets.token_urlsafe(12) for u in USERS}
-    (root / "passwords.txt").write_text("".join(f"{u}:{p}\n" for u, p in passwords.items()))
+    fresh = credentials.write_fresh(DEPLOY, root / "fresh")  # as `gulim deploy passwords`
+    passwords = credentials.read_dictionary(fresh[credentials.DICTIONARY_NAME])
+    assert set(passwords) == set(USERS)
+    shutil.copy(fresh[credentials.DICTIONARY_NAME], root / credentials.DICTIONARY_NAME)
     port = free_port()
     for f in DEPLOY.glob("*.json5"):
-        (root / f.name).write_text(render_deploy(f.read_text(), root, port, passwords))
+        src = fresh.get(f.stem, f)  # the router's file has no password: the template itself
+        (root / f.name).write_text(render_deploy(src.read_text(), root, port))
     cmd = [sys.executable, "-m", "gulim_console", "router"]
     router = subprocess.Popen(
         [*cmd, "--zenoh-config", str(root / "router.json5")],
@@ -153,7 +157,8 @@ def test_client_without_credentials_cannot_connect(ward: Ward) -> None:
 
 
 def test_client_with_a_wrong_password_cannot_connect(ward: Ward) -> None:
-    text = ward.config("engine").read_text().replace(ward.passwords["engine"], "guess")
+    guess = credentials.fresh_password()  # a strong one: a weak one stops before the router
+    text = ward.config("engine").read_text().replace(ward.passwords["engine"], guess)
     with pytest.raises(BusError):
         open_session(BusConfig(mode=None, config_file=ward.render("wrong.json5", text)))
 

@@ -36,13 +36,12 @@ from typing import Any
 
 import msgspec
 
-from gulim_console.bench.browser import CHROMIUM, CHROMIUM_ARGS
+from gulim_console.bench.browser import BENCH_TOKEN, CHROMIUM, CHROMIUM_ARGS, take_control
 from gulim_console.bench.latency import cpu_s
 from gulim_console.bus import keys, messages
 from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.errors import GulimError
 
-TOKEN = "bench-operator-token"
 # viser's websocket lives in a Web Worker (out of Playwright's sight); each batch of
 # messages it receives is posted to the page as one "message_batch". Count those.
 _COUNT_BATCHES_JS = """
@@ -88,8 +87,8 @@ def _wait_listening(port: int, timeout_s: float) -> None:
 class _EngineWatch:
     def __init__(self, endpoint: str) -> None:
         self.latest: messages.EngineStatus | None = None
-        self._session = open_session(BusConfig(connect=(endpoint,), mode="client"))
-        self._sub = self._session.declare_subscriber(keys.ENGINE_STATUS, self._on)
+        self.session = open_session(BusConfig(connect=(endpoint,), mode="client"))
+        self._sub = self.session.declare_subscriber(keys.ENGINE_STATUS, self._on)
 
     def _on(self, sample: Any) -> None:
         with contextlib.suppress(GulimError):
@@ -105,7 +104,7 @@ class _EngineWatch:
 
     def close(self) -> None:
         self._sub.undeclare()
-        self._session.close()
+        self.session.close()
 
 
 def _descendants(pid: int) -> list[int]:
@@ -199,10 +198,33 @@ class _SocketSupervisor:
         self._thread.start()
 
     def _read(self) -> None:
+        import zstandard
+
+        zstd = zstandard.ZstdDecompressor()
         with contextlib.suppress(Exception):  # closed at the end of the bench
             for frame in self._ws:
                 self.batches += 1
                 self.bytes += len(frame)
+                assert isinstance(frame, bytes)
+                # Answer the console's responsiveness probe as a tab's page would, at
+                # once: a socket supervisor is a tab that never falls behind.
+                n = int.from_bytes(frame[:8], "little")
+                c = int.from_bytes(frame[8:16], "little")
+                inner = msgspec.msgpack.decode(
+                    zstd.decompress(frame[16 : 16 + c], max_output_size=n)
+                )
+                for m in inner["messages"]:
+                    if m.get("type") == "LocalStorageGetItemRequestMessage":
+                        self._ws.send(
+                            msgspec.msgpack.encode(
+                                {
+                                    "type": "LocalStorageGetItemResponseMessage",
+                                    "value": None,
+                                    "error": None,
+                                    "request_uuid": m["request_uuid"],
+                                }
+                            )
+                        )
 
     def count(self) -> list[float]:
         """``[batches so far, now in ms]``, like ``_READ_COUNT_JS`` in a tab."""
@@ -231,16 +253,6 @@ def _chromium_to_idle(pids: set[int]) -> int:
     return moved
 
 
-def _take_control(page: Any) -> None:
-    """Enter the operator token in ``page`` and wait until it holds the lease."""
-    page.get_by_text("Take control").first.click(timeout=60_000)
-    page.locator("xpath=//label[normalize-space()='Operator token']/following::input[1]").fill(
-        TOKEN, timeout=60_000
-    )
-    page.get_by_role("button", name="Take control").click(timeout=60_000)
-    page.get_by_text("You are the OPERATOR").wait_for(timeout=60_000)
-
-
 RT_PRIORITY = 20
 """``SCHED_FIFO`` priority the bench gives capture, engine and bridge where the system
 allows it (README, Deployment: how to run a control loop on a shared machine)."""
@@ -253,12 +265,19 @@ def run(
     browser_priority: str = "idle",
     rt_priority: int | None = None,
     supervisors: str = "browser",
+    estop_presses: int = 20,
+    pacing: bool = True,
 ) -> int:
-    """Run the benchmark; prints the figures and writes them to ``json_path`` if given."""
+    """Run the benchmark; prints the figures and writes them to ``json_path`` if given.
+
+    After the fan-out window, with every tab still open, the operator presses the
+    EMERGENCY STOP ``estop_presses`` times (``bench.estop_press``: mouse and Escape key,
+    each timed to ``EStop`` on the bus, re-armed between presses).
+    """
     from gulim_console.bench.report import emit
 
-    if clients < 0 or duration_s <= 0:
-        raise GulimError("--clients must be >= 0 and --duration > 0")
+    if clients < 0 or duration_s <= 0 or estop_presses < 0:
+        raise GulimError("--clients and --estop-presses must be >= 0 and --duration > 0")
     if supervisors not in SUPERVISOR_KINDS:
         raise GulimError(f"--supervisors must be one of {', '.join(SUPERVISOR_KINDS)}")
     if supervisors == "socket":
@@ -281,8 +300,9 @@ def run(
         rt_priority = RT_PRIORITY if realtime.permitted(RT_PRIORITY) else 0
     port, zport = _free_port(), _free_port()
     endpoint = f"tcp/127.0.0.1:{zport}"
-    env = dict(os.environ, GULIM_OPERATOR_TOKEN=TOKEN, PYTHONUNBUFFERED="1")
+    env = dict(os.environ, GULIM_OPERATOR_TOKEN=BENCH_TOKEN, PYTHONUNBUFFERED="1")
     env["GULIM_OPERATOR_SILENCE_S"] = str(SILENCE_S)
+    env["GULIM_CONSOLE_PACING"] = "1" if pacing else "0"
     cmd = [sys.executable, "-m", "gulim_console", "demo", "--port", str(port), "--listen", endpoint]
     cmd += ["--rt-priority", str(rt_priority)]
     demo = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -335,7 +355,7 @@ def run(
                     pages.append(page)
                     if i == 0:
                         # The operator takes control first, while the browser is not busy.
-                        _take_control(page)
+                        take_control(page)
                     print(
                         f"tab {i + 1}/{tabs} ready after {time.monotonic() - t_open:.0f} s",
                         file=sys.stderr,
@@ -361,6 +381,12 @@ def run(
                 elapsed = time.monotonic() - t0
                 after = watch.wait(1.0)
                 still_operator = op.get_by_text("You are the OPERATOR").count() > 0
+                estop: dict[str, Any] = {}
+                if estop_presses:
+                    from gulim_console.bench import estop_press
+
+                    print(f"pressing the e-stop {estop_presses} times", file=sys.stderr)
+                    estop = estop_press.measure(op, watch.session, estop_presses)
             finally:
                 for ws in sockets:
                     ws.close()
@@ -409,6 +435,8 @@ def run(
         "engine_rt_priority": rt_priority,
         "capture_rate_hz_before_tabs": round(before.capture_rate_hz, 1),
         "capture_rate_hz_with_tabs": round(after.capture_rate_hz, 1),
+        "pacing": pacing,
+        **estop,
     }
     lines = [
         f"tabs: 1 operator + {clients} supervisors ({supervisors}), {elapsed:.1f} s measured",
@@ -432,5 +460,16 @@ def run(
         + "; capture, engine and bridge "
         + (f"at SCHED_FIFO {rt_priority}" if rt_priority else "at normal priority"),
     ]
+    if estop:
+        lines.append(
+            f"e-stop press → EStop on the bus [ms] ({estop['estop_presses']} presses, every "
+            f"tab open): p50 {estop['estop_to_bus_ms_p50']:.0f}, p99 "
+            f"{estop['estop_to_bus_ms_p99']:.0f}, max {estop['estop_to_bus_ms_max']:.0f}; "
+            f"click p50 {estop['estop_click_to_bus_ms_p50']:.0f} / p99 "
+            f"{estop['estop_click_to_bus_ms_p99']:.0f}, Escape key p50 "
+            f"{estop['estop_key_to_bus_ms_p50']:.0f} / p99 {estop['estop_key_to_bus_ms_p99']:.0f}; "
+            f"JavaScript round trip into the page p50 {estop['page_roundtrip_ms_p50']:.0f} / "
+            f"p99 {estop['page_roundtrip_ms_p99']:.0f}"
+        )
     emit("console", figures, json_path, lines)
     return 0

@@ -1,12 +1,14 @@
 """``gulim bench demo``: does the engine keep its 4 ms cycle with the sim and console busy?
 
 Runs ``gulim demo`` once per isolation mode (child processes, threads of one process) with
-the console open in ``clients`` headless Chromium tabs, and reads the engine's own count
-of missed cycles and its cycle-time p99 from the demo's summary line.
+the console open in ``clients`` headless Chromium tabs (the first takes control, so the
+engine does an operated arm's work: IK and the filter on every frame), and reads the
+engine's own count of missed cycles and its cycle-time p99 from the demo's summary line.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import socket
 import subprocess
@@ -15,7 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gulim_console.bench.browser import CHROMIUM, CHROMIUM_ARGS
+from gulim_console.bench.browser import BENCH_TOKEN, CHROMIUM, CHROMIUM_ARGS, take_control
 from gulim_console.bench.report import emit
 from gulim_console.errors import GulimError
 
@@ -50,7 +52,8 @@ def run_once(isolation: str, duration_s: float, clients: int) -> dict[str, Any]:
         sys.executable, "-m", "gulim_console", "demo", "--duration", str(duration_s),
         "--port", str(port), "--listen", f"tcp/127.0.0.1:{bus}", "--isolation", isolation,
     ]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    env = dict(os.environ, GULIM_OPERATOR_TOKEN=BENCH_TOKEN)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         _wait_http(port)
         with sync_playwright() as p:
@@ -58,6 +61,8 @@ def run_once(isolation: str, duration_s: float, clients: int) -> dict[str, Any]:
             pages = [browser.new_page() for _ in range(clients)]
             for page in pages:
                 page.goto(f"http://127.0.0.1:{port}/")
+            if pages:
+                take_control(pages[0])
             out, err = proc.communicate(timeout=duration_s + 60)
             browser.close()
     finally:

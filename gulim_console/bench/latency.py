@@ -281,7 +281,7 @@ def _run(
     specs = {
         "router": [*gulim, "router", "--listen", ep, *conf],
         "capture": [*gulim, "capture", "synthetic", "--rate-hz", str(RATE_HZ), *client],
-        "engine": [*gulim, "engine", *client],
+        "engine": [*gulim, "engine", "--unattended", *client],
         "bridge": [*gulim, "bridge", "sim", *client],
         "hop_source": [*me, "source", ep, str(frame_bytes), *conf],
         "hop_relay": [*me, "relay", ep, str(target_bytes), *conf],

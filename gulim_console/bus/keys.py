@@ -11,6 +11,7 @@
 | gulim/console/event       | ConsoleEvent         | console   | recorder (audit trail) |
 | gulim/config/teleop       | TeleopSettings       | console   | engine                 |
 | gulim/control/estop       | EStop                | console   | engine, bridge, console|
+| gulim/control/lease       | OperatorLease        | console   | engine, console        |
 | gulim/robot/camera        | CameraImage          | camera    | console                |
 | gulim/replay/control      | ReplayControl        | console   | replay                 |
 | gulim/replay/status       | ReplayStatus         | replay    | console                |
@@ -34,6 +35,7 @@ CONSOLE_STATUS = f"{ROOT}/console/status"
 CONSOLE_EVENT = f"{ROOT}/console/event"
 CONFIG_TELEOP = f"{ROOT}/config/teleop"
 CONTROL_ESTOP = f"{ROOT}/control/estop"
+CONTROL_LEASE = f"{ROOT}/control/lease"
 ROBOT_CAMERA = f"{ROOT}/robot/camera"
 REPLAY_CONTROL = f"{ROOT}/replay/control"
 REPLAY_STATUS = f"{ROOT}/replay/status"
@@ -62,6 +64,7 @@ ALL = (
     CONSOLE_EVENT,
     CONFIG_TELEOP,
     CONTROL_ESTOP,
+    CONTROL_LEASE,
     ROBOT_CAMERA,
     REPLAY_CONTROL,
     REPLAY_STATUS,

@@ -168,6 +168,15 @@ class EngineStatus:
     hysteresis: float = 0.0
     dwell_s: float = 0.0
     version: int = SCHEMA_VERSION
+    estop_source: str = ""
+    """Who engaged the e-stop in force, '' when none is."""
+    estop_reason: str = ""
+    operator_present: bool = False
+    """A live operator lease is heard (or the engine runs unattended): arms may move."""
+    operator: str = ""
+    """The lease holder's name ('' when none; "unattended" for ``--unattended``)."""
+    presence: str = ""
+    """Why the arms hold for lack of an operator ('' while one is present)."""
 
 
 @dataclass(frozen=True)
@@ -211,6 +220,10 @@ class RobotState:
     block_q_wxyz: tuple[float, ...] = ()
     block_contacts: tuple[str, ...] = ()
     """Names of the geoms touching the block (e.g. "table", "gripper_r_finger_l")."""
+    estop_source: str = ""
+    """Who engaged the e-stop the bridge is in (``status == "estop"``), '' otherwise."""
+    estop_reason: str = ""
+    """Why, as the e-stop message said."""
 
 
 @dataclass(frozen=True)
@@ -296,6 +309,28 @@ class EStop:
 
 
 @dataclass(frozen=True)
+class OperatorLease:
+    """Console → engine: a live operator holds control (the engine's deadman).
+
+    The console publishes it every ``lease_period_s`` (100 ms) while a tab holds the
+    control lease, and once with ``held=False`` when the lease is dropped. The engine moves
+    an arm only while it has heard ``held=True`` within its lease timeout (250 ms): a dead,
+    frozen or operator-less console halts the arms.
+    """
+
+    seq: int
+    t_ns: int
+    held: bool
+    operator: str = ""
+    """The operator's name, '' when nobody holds the lease."""
+    console: str = ""
+    """Which console process (host:port and pid), for the log and the record."""
+    reason: str = ""
+    """Why the lease ended (``held=False``), free text."""
+    version: int = SCHEMA_VERSION
+
+
+@dataclass(frozen=True)
 class ReplayControl:
     """Console → replay: play/pause, seek, speed."""
 
@@ -347,6 +382,7 @@ Message = (
     | ConsoleEvent
     | TeleopSettings
     | EStop
+    | OperatorLease
     | CameraImage
     | ReplayControl
     | ReplayStatus
@@ -363,6 +399,7 @@ M = TypeVar(
     ConsoleEvent,
     TeleopSettings,
     EStop,
+    OperatorLease,
     CameraImage,
     ReplayControl,
     ReplayStatus,
@@ -413,6 +450,7 @@ __all__ = [
     "Heartbeat",
     "JointTargets",
     "Message",
+    "OperatorLease",
     "ReplayControl",
     "ReplayStatus",
     "RobotState",

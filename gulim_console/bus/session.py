@@ -14,6 +14,7 @@ from pathlib import Path
 
 import zenoh
 
+from gulim_console.bus.credentials import check_config
 from gulim_console.errors import BusError
 
 DEFAULT_DEMO_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -55,8 +56,13 @@ def zenoh_config(cfg: BusConfig) -> zenoh.Config:
 
 
 def open_session(cfg: BusConfig) -> zenoh.Session:
-    """Open a Zenoh session; raises BusError with a one-line reason on failure."""
+    """Open a Zenoh session; raises BusError with a one-line reason on failure.
+
+    Raises ConfigError, before anything connects, when the configuration's usrpwd
+    credentials are example values (``credentials.check_config``).
+    """
     conf = zenoh_config(cfg)
+    check_config(conf, str(cfg.config_file or "the Zenoh configuration"))
     try:
         return zenoh.open(conf)
     except Exception as exc:

@@ -1,11 +1,16 @@
 """The console process: a viser server that shows the latest bus state to every browser.
 
 The console reads the bus (capture frames, robot state, engine status, camera, e-stop,
-replay status) and writes only five things: its presence (``ConsoleStatus``, once a
-second), the operator's ``TeleopSettings``, ``EStop``, the operator's ``ReplayControl``
-while a replay runs, and a ``ConsoleEvent`` for everything a tab did (the audit trail).
-It never imports a bridge, a stage or the engine, and it is never in the control path:
-capture → engine → bridge run whether or not it is up.
+replay status) and writes only six things: its presence (``ConsoleStatus``, once a
+second), the operator lease (``OperatorLease``, every 100 ms while a tab holds control),
+the operator's ``TeleopSettings``, ``EStop``, the operator's ``ReplayControl`` while a
+replay runs, and a ``ConsoleEvent`` for everything a tab did (the audit trail). It never
+imports a bridge, a stage or the engine. Capture → engine → bridge run whether or not it is
+up, but the engine moves the arms only while the lease is live (``control.presence``): a
+dead, frozen or operator-less console holds the robot.
+
+The e-stop state every tab shows, and the one a re-arm is checked against, is the robot
+side's (``robot_estop``: the bridge's and the engine's reports), not the console's memory.
 
 Roles: one tab holds the control lease (``lease.py``) and gets the operator's widgets on
 its own ``client.gui``; every other tab is a supervisor and never receives them. Losing
@@ -21,6 +26,7 @@ from __future__ import annotations
 
 import errno
 import logging
+import os
 import socket
 import sys
 import threading
@@ -39,14 +45,17 @@ from gulim_console.bus.messages import (
     ConsoleEvent,
     ConsoleStatus,
     EStop,
+    OperatorLease,
     ReplayControl,
     TeleopSettings,
 )
-from gulim_console.console import replay_panel
+from gulim_console.console import replay_panel, robot_estop, wire_guard
 from gulim_console.console.bus_view import BusSnapshot, BusView
 from gulim_console.console.camera_panel import CameraPanel
+from gulim_console.console.client_address import client_address
 from gulim_console.console.controls import OperatorControls, SupervisorView
 from gulim_console.console.lease import ControlLease, new_token
+from gulim_console.console.pacing import PacingConfig, TabPacer
 from gulim_console.console.panels import StatusPanels, logo_data_uri
 from gulim_console.console.plots import SignalHistory, SignalPlots
 from gulim_console.console.profile import (
@@ -97,6 +106,20 @@ class ConsoleConfig:
     settings_period_s: float = 1.0
     """While an operator holds the lease, their settings are re-sent this often [s], so an
     engine that (re)starts later still gets them; the e-stop, while engaged, too."""
+    pace_tabs: bool = True
+    """Space each tab's scene updates by its measured responsiveness (``pacing``), so a tab
+    on a weak PC keeps its main thread free for the EMERGENCY STOP; False: every tab at
+    ``scene_hz``."""
+    pace_max_s: float = 1.0
+    """Widest spacing of a slow tab's scene updates [s]."""
+    probe_period_s: float = 0.5
+    """How often [s] each tab's responsiveness is probed (a round trip through its page)."""
+    lease_period_s: float = 0.1
+    """While a tab holds control, the operator lease is announced this often [s]; the engine
+    halts the arms when it hears none for 250 ms."""
+    allow_share_url: bool = False
+    """Let the operator (the lease holder, no other tab) open viser's public share link, a
+    tunnel through share.viser.studio that anyone with the URL can use. Off: refused for all."""
 
     def __post_init__(self) -> None:
         if not 0 < self.port < 65536:
@@ -105,8 +128,12 @@ class ConsoleConfig:
             raise ConfigError("console rates must be positive")
         if self.operator_silence_s <= 0 or self.heartbeat_period_s <= 0 or self.plot_hz <= 0:
             raise ConfigError("console heartbeat, silence and plot rates must be positive")
-        if self.operator_token is not None and len(self.operator_token.strip()) < 6:
-            raise ConfigError("the operator token needs at least 6 characters")
+        if self.pace_max_s <= 0 or self.probe_period_s <= 0:
+            raise ConfigError("console pace_max_s and probe_period_s must be positive")
+        if not 0 < self.lease_period_s <= 0.2:
+            raise ConfigError("console lease_period_s must be in (0, 0.2] s (engine waits 0.25)")
+        if self.operator_token is not None and len(self.operator_token.strip()) < 12:
+            raise ConfigError("the operator token needs at least 12 characters")
         if len(self.operator_offset_m) != 3:
             raise ConfigError("operator_offset_m needs three values (x, y, z) [m]")
 
@@ -233,10 +260,16 @@ class ConsoleApp:
         """Operator actions refused because the calling client did not hold the lease."""
         self._lock = threading.RLock()
         self._views: dict[int, SupervisorView | OperatorControls] = {}
+        # The last e-stop this console published or heard, only to repeat an engaged one for
+        # stages that start later; what tabs show is the robot side's (``robot_estop``).
         self._estop_engaged = False
         self._estop_source = ""
         self._estop_reason = ""
         self._estop_seq = 0
+        self._lease_seq = 0
+        self._lease_held = False
+        self._closed = threading.Event()
+        self.console_id = f"{socket.gethostname()}:{cfg.port} pid {os.getpid()}"
         self._settings_seq = 0
         self._replay_seq = 0
         self._event_seq = 0
@@ -245,6 +278,16 @@ class ConsoleApp:
         self.bus = BusView()
         self.server = viser.ViserServer(host=cfg.host, port=cfg.port, verbose=False)
         try:
+            # Before anything else: every frame a tab sends passes the guard (wire_guard.py).
+            self.wire = wire_guard.install(
+                self.server,
+                allow_share=lambda cid: cfg.allow_share_url and self.lease.is_holder(cid),
+            )
+            self.pacer = TabPacer(
+                PacingConfig(min_interval_s=1.0 / cfg.scene_hz, max_interval_s=cfg.pace_max_s)
+            )
+            if cfg.pace_tabs:
+                self.pacer.install(self.server)
             if self.server.get_port() != cfg.port:
                 # Lost a race for the port between the check and viser's bind.
                 raise ConfigError(f"port {cfg.port} on {cfg.host} is already in use; pass --port N")
@@ -268,6 +311,10 @@ class ConsoleApp:
                 priority=zenoh.Priority.REAL_TIME,
                 express=True,
             )
+            # The engine's deadman: ahead of bulk data; a dropped one only halts sooner.
+            self._pub_lease = self._publisher(
+                keys.CONTROL_LEASE, priority=zenoh.Priority.REAL_TIME, express=True
+            )
             self._estop_sub = session.declare_subscriber(keys.CONTROL_ESTOP, self._on_estop)
         except ModelError:
             log.error("console cannot show the robot model %s", self._urdf)
@@ -278,6 +325,10 @@ class ConsoleApp:
             raise
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
+        # viser listens from its constructor on: a tab that connected while the robot model
+        # loaded would otherwise never get its role (no take-control form).
+        for client in list(self.server.get_clients().values()):
+            self._on_connect(client)
 
     def _publisher(self, key: str, **kwargs: object) -> zenoh.Publisher:
         pub = self._session.declare_publisher(key, **kwargs)  # type: ignore[arg-type]
@@ -298,15 +349,41 @@ class ConsoleApp:
                 operator,
                 detail,
             )
-        self._pub_event.put(messages.encode(msg))
+        try:
+            self._pub_event.put(messages.encode(msg))
+        except zenoh.ZError as exc:  # a tab leaving while the console closes
+            log.debug("console event %s not published: %s", kind, exc)
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        self.event("connect", client.client_id)
         holder = self.lease.holder
         with self._lock:
+            if client.client_id in self._views:
+                return  # met both at start-up and by the callback
             self._views[client.client_id] = SupervisorView(
                 client, self, holder.operator if holder else None
             )
+        if self.cfg.pace_tabs:
+            threading.Thread(
+                target=self._probe, args=(client,), name="console-probe", daemon=True
+            ).start()
+        self.event("connect", client.client_id)
+
+    def _probe(self, client: viser.ClientHandle) -> None:
+        """Measure one tab's responsiveness until it leaves (``pacing``)."""
+        cfg = self.cfg
+        timeout_s = 2.0 * cfg.pace_max_s
+        while client.client_id in self.server.get_clients() and not self._closed.is_set():
+            t0 = time.monotonic()
+            try:
+                # Through the tab's main thread: answered after what the page is busy with.
+                client.local_storage.get_item("gulim.probe", timeout=timeout_s)
+                self.pacer.report(client.client_id, time.monotonic() - t0)
+            except TimeoutError:
+                self.pacer.report(client.client_id, timeout_s)
+            except RuntimeError:
+                break  # disconnected
+            self._closed.wait(cfg.probe_period_s)
+        self.pacer.forget(client.client_id)
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         self.event("disconnect", client.client_id)
@@ -321,7 +398,8 @@ class ConsoleApp:
         if client_id is None:
             return "not a browser tab"
         name = operator_name(operator)
-        result = self.lease.claim(client_id, token, name)
+        source = client_address(self.server.get_clients().get(client_id))
+        result = self.lease.claim(client_id, token, name, source=source)
         if not result.granted:
             log.warning("client %d: control refused (%s)", client_id, result.reason)
             self.event("claim_refused", client_id, name, result.reason)
@@ -338,7 +416,7 @@ class ConsoleApp:
             if old is not None:
                 old.remove()
             self._views[client_id] = OperatorControls(
-                client, self, name, profile, self._estop_engaged
+                client, self, name, profile, self.estop.engaged
             )
             self._refresh_banners()
         log.info("client %d is now the operator (%s, %s)", client_id, name, result.reason)
@@ -347,6 +425,7 @@ class ConsoleApp:
         else:
             self.event("claim", client_id, name)
         self._publish_settings(name, profile)
+        self._announce_lease()
         return ""
 
     def _demote(self, client_id: int, why: str) -> None:
@@ -382,6 +461,7 @@ class ConsoleApp:
     def _lost_operator(self, operator: str, reason: str) -> None:
         log.warning("operator %s lost: %s; engaging the e-stop", operator, reason)
         self.event("operator_lost", None, operator, reason)
+        self._announce_lease(reason)
         self._publish_estop(True, f"console:{operator}", reason)
         with self._lock:
             self._refresh_banners()
@@ -434,6 +514,23 @@ class ConsoleApp:
         holder = self.lease.holder
         if holder is None or holder.client_id != client_id:
             self._refuse(client_id, "re-arm")
+            return
+        # Checked here, not trusted to the page: a click on a disabled button is only a
+        # message, and this console's memory may be older than the robot's state.
+        state = self.estop
+        controls = self.operator_controls()
+        why = ""
+        if not state.known:
+            why = "the robot's e-stop state is unknown (no robot state or engine status)"
+        elif not state.engaged:
+            why = "the robot is not in e-stop"
+        elif controls is None or controls.rearm.disabled:
+            why = "the Re-arm button is disabled"
+        if why:
+            with self._lock:
+                self.refused += 1
+            log.warning("refused re-arm from client %s: %s", client_id, why)
+            self.event("refused", client_id, holder.operator, f"re-arm: {why}")
             return
         self.event("rearm", client_id, holder.operator)
         self._publish_estop(False, f"console:{holder.operator}", "re-armed by the operator")
@@ -505,17 +602,53 @@ class ConsoleApp:
                 self._set_estop(msg.engaged, msg.source, msg.reason)
 
     def _set_estop(self, engaged: bool, source: str, reason: str) -> None:
-        """Record the e-stop state (lock held) and show it in the operator's re-arm button."""
+        """Record the e-stop last published or heard (lock held), for the repeats."""
         self._estop_engaged, self._estop_source, self._estop_reason = engaged, source, reason
-        for view in self._views.values():
-            if isinstance(view, OperatorControls):
-                view.set_estop(engaged)
 
     @property
-    def estop(self) -> tuple[bool, str, str]:
-        """(engaged, source, reason) as last published or seen on the bus."""
+    def estop(self) -> robot_estop.RobotEStop:
+        """The robot side's e-stop state (bridge and engine reports), as every tab shows it."""
+        return robot_estop.read(self.bus.snapshot(), time.monotonic())
+
+    def _show_estop(self, state: robot_estop.RobotEStop) -> None:
+        """The operator's Re-arm button: enabled only while the robot side is in e-stop."""
+        controls = self.operator_controls()
+        if controls is not None:
+            controls.set_estop(state.known and state.engaged)
+
+    # -- the operator lease (the engine's deadman) ----------------------------------------
+
+    def _announce_lease(self, ended: str = "") -> None:
+        """Publish the lease: held while a tab holds control; once ``held=False`` after."""
+        holder = self.lease.holder
         with self._lock:
-            return self._estop_engaged, self._estop_source, self._estop_reason
+            if holder is None and not self._lease_held:
+                return  # nobody held it: silence already means "no operator"
+            self._lease_held = holder is not None
+            self._lease_seq += 1
+            msg = OperatorLease(
+                seq=self._lease_seq,
+                t_ns=time.time_ns(),
+                held=holder is not None,
+                operator=holder.operator if holder else "",
+                console=self.console_id,
+                reason="" if holder else (ended or "control released"),
+            )
+        self._pub_lease.put(messages.encode(msg))
+
+    def _lease_loop(self, stop: threading.Event) -> None:
+        """Announce the lease every ``lease_period_s`` on its own thread, so a slow scene
+        loop cannot let it lapse, while the process itself stopping does."""
+        period = self.cfg.lease_period_s
+        next_s = time.monotonic()
+        while not stop.is_set():
+            self._announce_lease()
+            next_s += period
+            delay = next_s - time.monotonic()
+            if delay <= 0:
+                next_s = time.monotonic()
+                delay = 0.0
+            stop.wait(delay)
 
     # -- loops -------------------------------------------------------------------------
 
@@ -555,12 +688,21 @@ class ConsoleApp:
         watchdog = threading.Thread(
             target=self._watchdog, args=(stop,), name="console-heartbeat", daemon=True
         )
+        lease = threading.Thread(
+            target=self._lease_loop, args=(stop,), name="console-lease", daemon=True
+        )
         watchdog.start()
+        lease.start()
         try:
             self._loop(stop)
         finally:
             stop.set()
+            lease.join(timeout=1.0)
             watchdog.join(timeout=2.0 + cfg.operator_silence_s)
+            # A console shutting down ends its lease now, not 250 ms of silence later.
+            if self.lease.holder is not None:
+                self.lease.forget(self.lease.holder.client_id)
+                self._announce_lease("console stopped")
 
     def _loop(self, stop: threading.Event) -> None:
         cfg = self.cfg
@@ -580,7 +722,9 @@ class ConsoleApp:
                 self.scene.draw(snap)
             if viewers and now_s >= next_panel_s:
                 next_panel_s = now_s + 1.0 / cfg.panel_hz
-                self.panels.update(snap, now_s, viewers, self.scene.draw_errors, self.estop)
+                estop = robot_estop.read(snap, now_s)
+                self._show_estop(estop)
+                self.panels.update(snap, now_s, viewers, self.scene.draw_errors, estop)
                 replay = replay_panel.active(snap.replay, now_s)
                 self.replay_banner.update(replay)
                 controls = self.operator_controls()
@@ -612,7 +756,8 @@ class ConsoleApp:
         holder = self.lease.holder
         if controls is not None and holder is not None:
             self._publish_settings(holder.operator, controls.profile)
-        engaged, source, reason = self.estop
+        with self._lock:
+            engaged, source, reason = self._estop_engaged, self._estop_source, self._estop_reason
         if engaged:
             with self._lock:
                 self._estop_seq += 1
@@ -621,6 +766,7 @@ class ConsoleApp:
 
     def close(self) -> None:
         """Undeclare everything and stop the server; safe to call twice."""
+        self._closed.set()
         self.bus.close()
         for item in [self._estop_sub, *self._publishers]:
             if item is None:

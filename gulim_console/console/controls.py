@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import html
 from dataclasses import replace
-from typing import Protocol
+from typing import Final, Protocol
 
 import viser
 
@@ -29,6 +29,9 @@ from gulim_console.console.replay_panel import ReplayControls
 ORDER_ROLE = 2.0
 ORDER_CONTROLS = 3.0
 ORDER_REPLAY = 2.5
+
+ESTOP_HOTKEY: Final = "escape"
+"""The operator's keyboard e-stop (viser command hotkey)."""
 
 _MODE_LABELS = {"gulim": "GuLiM (incremental, re-indexing)", "dmm": "DMM (direct mapping)"}
 _MODE_FROM_LABEL = {v: k for k, v in _MODE_LABELS.items()}
@@ -116,7 +119,10 @@ class OperatorControls:
         self._folder = gui.add_folder("Operator controls", order=ORDER_CONTROLS)
         with self._folder:
             self.estop = gui.add_button(
-                "EMERGENCY STOP", color="red", icon=viser.Icon.HAND_STOP, hint="halts both arms"
+                "EMERGENCY STOP",
+                color="red",
+                icon=viser.Icon.HAND_STOP,
+                hint="halts both arms (key: Esc)",
             )
             self.rearm = gui.add_button(
                 "Re-arm", color="green", disabled=not estop_engaged, hint="explicitly resume"
@@ -165,6 +171,14 @@ class OperatorControls:
                 hint="YuMi's arm angle follows your elbow swivel (taken on each engage)",
             )
             self.release = gui.add_button("Release control", icon=viser.Icon.LOGOUT)
+        # The e-stop from the keyboard, wherever the focus is (except in a text field):
+        # Escape, which never activates a focused button (Space would also press Re-arm).
+        self.estop_key = gui.add_command(
+            "EMERGENCY STOP",
+            description="halts both arms",
+            hotkey=ESTOP_HOTKEY,
+            icon=viser.Icon.HAND_STOP,
+        )
         self._wire()
 
     def _wire(self) -> None:
@@ -182,6 +196,7 @@ class OperatorControls:
             preset.on_update(self._preset_changed(preset, slider))
             slider.on_update(self._force_changed(preset, slider))
         self.estop.on_click(lambda e: a.engage_estop(e.client_id))
+        self.estop_key.on_trigger(lambda e: a.engage_estop(e.client_id))
         self.rearm.on_click(lambda e: a.rearm(e.client_id))
         self.release.on_click(lambda e: a.release(e.client_id))
 
@@ -241,3 +256,4 @@ class OperatorControls:
         self.banner.remove()
         self.replay.remove()
         self._folder.remove()
+        self.estop_key.remove()

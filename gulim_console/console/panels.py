@@ -17,6 +17,7 @@ import viser
 
 from gulim_console.bus.messages import ArmState, ArmStatus, EngineStatus
 from gulim_console.console.bus_view import BusSnapshot, Latest
+from gulim_console.console.robot_estop import RobotEStop
 
 log = logging.getLogger(__name__)
 
@@ -208,7 +209,7 @@ class StatusPanels:
         # Explicit orders: each tab's own role banner and controls (order 2–3, added per
         # client in controls.py) sit between the e-stop banner and the shared status.
         gui.add_html(header_html(logo_uri), order=0.0)
-        self._estop = gui.add_html(estop_html(False, "", ""), order=1.0)
+        self._estop = gui.add_html(estop_html(_UNKNOWN), order=1.0)
         self._connection = gui.add_html(connection_html(_EMPTY, 0.0, 0), order=10.0)
         self._right = gui.add_html(
             arm_html("Right arm", RIGHT_RGB, None, None, None, None), order=11.0
@@ -227,12 +228,13 @@ class StatusPanels:
         now_s: float,
         clients: int,
         undrawable: int = 0,
-        estop: tuple[bool, str, str] = (False, "", ""),
+        estop: RobotEStop | None = None,
     ) -> None:
         """Refresh every block whose text changed (``now_s``: monotonic clock [s]).
 
-        ``estop`` is (engaged, source, reason) as the console last saw it.
+        ``estop`` is the robot side's e-stop state (``robot_estop.read``).
         """
+        estop = estop or _UNKNOWN
         engine = snap.engine.msg
         robot = snap.robot.msg
         tz_ind = engine.tz_ind if engine else None
@@ -261,13 +263,14 @@ class StatusPanels:
             ),
         )
         _set(self._engine, engine_html(engine))
-        _set(self._estop, estop_html(*estop))
+        _set(self._estop, estop_html(estop) + presence_html(engine, now_s, snap.engine.t_rx_s))
         hz = self._rates.update(snap, now_s)
         _set(self._latency, latency_html(snap, hz, now_s, time.time_ns()))
-        _set(self._safety, safety_html(snap, now_s, estop[0]))
+        _set(self._safety, safety_html(snap, now_s, estop.engaged))
 
 
 _EMPTY = BusSnapshot(Latest(), Latest(), Latest(), 0, "")
+_UNKNOWN = RobotEStop(False, False, "", "", ())
 
 
 def _set(handle: viser.GuiHtmlHandle, content: str) -> None:
@@ -275,20 +278,43 @@ def _set(handle: viser.GuiHtmlHandle, content: str) -> None:
         handle.content = content
 
 
-def estop_html(engaged: bool, source: str, reason: str) -> str:
-    """The e-stop banner every tab shows: red while engaged, green when armed."""
-    if engaged:
-        why = html.escape(reason or "no reason given")
-        who = html.escape(source or "unknown")
+def estop_html(state: RobotEStop) -> str:
+    """The e-stop banner every tab shows, from the robot side's state: red while the bridge
+    or the engine is in e-stop, amber while neither is heard, green when armed."""
+    if state.engaged:
+        why = html.escape(state.reason or "no reason given")
+        who = html.escape(state.source or "unknown")
+        where = html.escape(" and ".join(state.where))
         return (
             f'<div style="background:{RED};color:#fff;border-radius:6px;padding:6px 10px;'
             f'margin:2px 0"><div style="{_BIG}">E-STOP ENGAGED</div>'
-            f'<div style="font-size:0.95em">{why} · by {who} · both arms halted, '
-            "needs an explicit re-arm</div></div>"
+            f'<div style="font-size:0.95em">{why} · by {who} · reported by the {where} · '
+            "both arms halted, needs an explicit re-arm</div></div>"
+        )
+    if not state.known:
+        return (
+            f'<div style="border:2px solid {AMBER};color:{AMBER};border-radius:6px;'
+            f'padding:4px 10px;margin:2px 0;font-weight:700">E-stop state unknown · '
+            "no robot state or engine status heard</div>"
         )
     return (
         f'<div style="border:2px solid {GREEN};color:{GREEN};border-radius:6px;'
         f'padding:4px 10px;margin:2px 0;font-weight:700">Armed · e-stop released</div>'
+    )
+
+
+def presence_html(engine: EngineStatus | None, now_s: float, t_rx_s: float | None) -> str:
+    """Under the e-stop banner: the arms hold because no operator holds control (the
+    engine's deadman, ``control.presence``); empty while one does or the engine is silent."""
+    if engine is None or t_rx_s is None or now_s - t_rx_s > STALE_AFTER_S:
+        return ""
+    if engine.operator_present:
+        return ""
+    why = html.escape(engine.presence or "no operator")
+    return (
+        f'<div style="border:2px solid {AMBER};color:{AMBER};border-radius:6px;'
+        f'padding:4px 10px;margin:2px 0"><b>Arms hold: nobody holds control</b>'
+        f'<div style="{_SMALL}">{why}</div></div>'
     )
 
 

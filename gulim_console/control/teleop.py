@@ -10,8 +10,10 @@ Halts and how motion resumes (the state machine)
 * **Stale input**: no operator sample for longer than ``stale_input_timeout_s`` (100 ms).
 * **E-stop**: ``estop=True`` from the engine (an ``EStop(engaged=True)`` on the bus, until
   an ``EStop(engaged=False)`` re-arms).
+* **No operator**: ``no_operator=True`` from the engine (no live ``OperatorLease`` on the
+  bus, ``control.presence``).
 
-Either one releases the mapping (the robot target freezes), brakes the arm smoothly at the
+Each one releases the mapping (the robot target freezes), brakes the arm smoothly at the
 filter's acceleration limit and *latches*: after the cause is gone the arm stays still
 (``AWAITING_CLUTCH``) until a fresh sample shows the clutch released; the next engage then
 takes a new offset, so nothing jumps, even if the operator kept the finger bent throughout.
@@ -198,6 +200,7 @@ def step(
     estop: bool = False,
     clock: Callable[[], float] | None = None,
     other: ArmTeleop | None = None,
+    no_operator: bool = False,
 ) -> ArmTeleop:
     """One engine cycle for one arm.
 
@@ -212,6 +215,8 @@ def step(
         clock: ``perf_counter``-like, only to fill ``times``; None skips the measurement.
         other: the other arm's newest state, for the arm–arm collision check; None checks
             the table only.
+        no_operator: no live operator holds control (``control.presence``): halt as for
+            an e-stop.
     """
     tick = clock or (lambda: 0.0)
     t0 = tick()
@@ -233,6 +238,8 @@ def step(
     causes = SafetyCode.NONE
     if estop:
         causes |= SafetyCode.ESTOP_HALT
+    if no_operator:
+        causes |= SafetyCode.NO_OPERATOR_HALT
     if t_last is None or t_s - t_last > cfg.stale_input_timeout_s:
         causes |= SafetyCode.STALE_INPUT_HALT
     latched |= causes
@@ -248,8 +255,9 @@ def step(
     new_goal = False
     if hand is not None:
         g_new = gestures.update(g, hand.z_ind, hand.z_mid, cfg.thresholds, t_s)
-        # The gripper keeps its command during an e-stop.
-        g = g_new if not estop else replace(g_new, index=g.index)
+        # The gripper keeps its command during an e-stop or without an operator: a halt
+        # never drops what it holds.
+        g = g_new if not (estop or no_operator) else replace(g_new, index=g.index)
         tg = tick()
         if latched and not causes and not g.clutch_engaged:
             latched = SafetyCode.NONE
@@ -313,6 +321,11 @@ def step(
         q_other = other.q_cmd_rad if other is not None else None
         surroundings = collision.Surroundings(state.collision_model, ik.side, q_other)
     res_f = safety.apply(sstate, q_ref, dt_s, cfg.safety, ik, halt=halt, surroundings=surroundings)
+    if halt:
+        # Braking ends a little off the predicted stopping point: while halted the goal is
+        # where the arm is commanded now, so the end of a halt moves nothing (before a
+        # fresh engage, which takes its offset from here).
+        q_goal, q_from = res_f.state.q_rad, None
     flags |= res_f.flags | causes
     if latched and not causes:
         flags |= SafetyCode.AWAITING_CLUTCH

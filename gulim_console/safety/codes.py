@@ -44,6 +44,8 @@ class SafetyCode(IntFlag):
     """IK returned the closest feasible pose, not the requested one."""
     AWAITING_CLUTCH = 1 << 13
     """A halt is over; the arm stays still until the clutch is released and engaged again."""
+    NO_OPERATOR_HALT = 1 << 14
+    """No live operator lease on the bus (console gone, frozen, or nobody holds control)."""
 
 
 HALTS = (
@@ -52,6 +54,7 @@ HALTS = (
     | SafetyCode.STALE_INPUT_HALT
     | SafetyCode.ESTOP_HALT
     | SafetyCode.AWAITING_CLUTCH
+    | SafetyCode.NO_OPERATOR_HALT
 )
 """Flags under which the arm is commanded to stop."""
 

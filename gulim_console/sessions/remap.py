@@ -191,7 +191,7 @@ class Remap:
         self.sim.connect()
         self.bridge = BridgeStage(session, self.sim, BridgeStageConfig())
         self.engine = EngineStage(
-            session, EngineConfig(teleop=TeleopConfig(mode=mode), lock_mode=True)
+            session, EngineConfig(teleop=TeleopConfig(mode=mode), lock_mode=True, unattended=True)
         )
         self._sub = session.declare_subscriber(keys.ROBOT_STATE, self._on_state)
         self._threads = [

@@ -72,6 +72,8 @@ class BridgeStage:
         self.rejected = 0
         """Payloads that did not decode."""
         self.guard = TargetGuard(stale_after_s=cfg.stale_after_s)
+        self._estop_by = ("", "")
+        """(source, reason) of the e-stop in force, reported in every state."""
         self.stale = True
         self._holding = True
         self._lock = threading.Lock()
@@ -131,6 +133,7 @@ class BridgeStage:
             if msg.engaged:
                 if not self.guard.estop_engaged:
                     log.warning("emergency stop from %s: %s", msg.source, msg.reason or "-")
+                    self._estop_by = (msg.source, msg.reason)
                 self.guard.engage_estop()
                 self.bridge.hold()
                 self._holding = True
@@ -148,11 +151,14 @@ class BridgeStage:
                 status = "lost"
             else:
                 status = "hold" if self._holding or self.stale else "ok"
+            by = self._estop_by if self.guard.estop_engaged else ("", "")
             return dataclasses.replace(
                 st,
                 status=status,
                 refusal=self.guard.refusal,
                 refused_targets=self.guard.refused,
+                estop_source=by[0],
+                estop_reason=by[1],
             )
 
     def check_stale(self, now_s: float) -> None:

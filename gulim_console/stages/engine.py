@@ -8,7 +8,11 @@ Live settings (``TeleopSettings`` on ``keys.CONFIG_TELEOP``): thresholds, hyster
 dwell apply from the next frame, per-arm gripper force (clamped to 0–20 N) at once, the
 mapping mode per arm at that arm's next clutch release. ``EStop`` on ``keys.CONTROL_ESTOP``:
 ``engaged`` halts both arms; only ``engaged=False`` re-arms, and each arm then also needs a
-fresh clutch engage (``control.teleop``). Frames with NaN or non-unit quaternions are
+fresh clutch engage (``control.teleop``). ``OperatorLease`` on ``keys.CONTROL_LEASE``: the
+arms move only while a live operator lease is heard (``control.presence``): the console's
+lease holder, announced every 100 ms; silence beyond ``lease_timeout_s`` halts both arms,
+says why, and each arm then waits for a fresh clutch engage. ``unattended`` runs without a
+lease, on purpose only (a warning is logged once). Frames with NaN or non-unit quaternions are
 dropped and counted (``EngineStatus.bad_frames``); nothing non-finite leaves the engine.
 """
 
@@ -25,7 +29,7 @@ import zenoh
 from gulim_console.bus import keys, messages
 from gulim_console.capture.frame_signals import frame_signals
 from gulim_console.capture.skeleton import Side, Skeleton
-from gulim_console.control import teleop
+from gulim_console.control import presence, teleop
 from gulim_console.errors import CaptureError, MessageError
 from gulim_console.kinematics.ik import ArmIK
 from gulim_console.mapping.gestures import GestureThresholds
@@ -69,6 +73,17 @@ class EngineConfig:
     lock_mode: bool = False
     """Keep ``teleop.mode`` whatever ``TeleopSettings`` say (a remapped replay compares one
     mapping on recorded motion; thresholds and forces still follow the settings)."""
+    unattended: bool = False
+    """Move without an operator lease (``gulim engine --unattended``): for runs with no
+    operator on purpose (the experiment, a remapped replay, the demo without a console).
+    Off, the arms hold unless a console's operator lease is live."""
+    lease_timeout_s: float = presence.DEFAULT_TIMEOUT_S
+    """No operator lease heard for this long [s]: halt both arms (the console announces it
+    every 100 ms)."""
+
+    def __post_init__(self) -> None:
+        if not self.lease_timeout_s > 0:
+            raise ValueError("engine.lease_timeout_s must be positive")
 
 
 _CYCLE_WINDOW = 2500
@@ -85,11 +100,13 @@ class _Latest:
         self.count = 0
         self.received_ns = 0
         """``time_ns`` when the newest message arrived (its callback began)."""
+        self.received_s = 0.0
+        """``perf_counter`` when the newest message arrived (for ages on this process's clock)."""
         self.rejected = 0
         self._lock = threading.Lock()
 
     def __call__(self, sample: zenoh.Sample) -> None:
-        t_ns = time.time_ns()
+        t_ns, t_s = time.time_ns(), time.perf_counter()
         try:
             msg = messages.decode(sample.payload.to_bytes(), self.kind)
         except MessageError as exc:
@@ -103,6 +120,7 @@ class _Latest:
             self.msg = msg
             self.count += 1
             self.received_ns = t_ns
+            self.received_s = t_s
         if self._on_new is not None:
             self._on_new.set()
 
@@ -114,6 +132,11 @@ class _Latest:
         """``take`` and the newest message's arrival time (``time_ns``), read together."""
         with self._lock:
             return self.msg, self.count, self.received_ns
+
+    def age_s(self, now_s: float) -> float | None:
+        """Time since the newest message arrived [s] (``perf_counter``), None before one."""
+        with self._lock:
+            return None if self.msg is None else now_s - self.received_s
 
 
 def hand_inputs(
@@ -148,8 +171,10 @@ class EngineStage:
         self.robot = _Latest(messages.RobotState)
         self.settings = _Latest(messages.TeleopSettings)
         self.estop = _Latest(messages.EStop)
+        self.lease = _Latest(messages.OperatorLease)
         self._subs = [
             session.declare_subscriber(keys.CONTROL_ESTOP, self.estop),
+            session.declare_subscriber(keys.CONTROL_LEASE, self.lease),
             session.declare_subscriber(keys.CAPTURE_FRAME, self.frames),
             session.declare_subscriber(keys.ROBOT_STATE, self.robot),
             session.declare_subscriber(keys.CONFIG_TELEOP, self.settings),
@@ -165,6 +190,10 @@ class EngineStage:
         self.stale_halts = 0
         """Times an arm halted because capture frames stopped coming after they had come
         (a dead stream, or a replay that fell behind)."""
+        self.presence = presence.Presence(False, "", "engine not started")
+        """The newest operator-presence verdict (``control.presence``)."""
+        self.presence_halts = 0
+        """Times the arms halted because the operator lease ended or went silent."""
 
     def close(self) -> None:
         for sub in self._subs:
@@ -193,6 +222,12 @@ class EngineStage:
         force: dict[str, float] = {s: _force(cfg.gripper_force_n) for s in SIDES}
         estop_seen = 0
         estop = False
+        estop_by = ("", "")
+        if self.cfg.unattended:
+            log.warning(
+                "engine runs UNATTENDED: the arms move without an operator lease "
+                "(for runs with no operator on purpose)"
+            )
         t_frame_s: float | None = None
         frame_period_s = 0.0
         skel: Skeleton | None = None
@@ -244,6 +279,7 @@ class EngineStage:
                         emsg.reason,
                     )
                 estop = emsg.engaged
+                estop_by = (emsg.source, emsg.reason) if estop else ("", "")
             rmsg, rcount = self.robot.take()
             if rcount != robot_seen and isinstance(rmsg, messages.RobotState):
                 robot_seen, t_robot_s = rcount, t_s
@@ -293,8 +329,23 @@ class EngineStage:
                     self.bad_frames += 1
                     if self.bad_frames <= 5:
                         log.warning("unusable capture frame %d: %s", frame.seq, exc)
+            was = self.presence
+            now = self._presence(t_start)
+            if (now.present != was.present or seq == 0) and not self.cfg.unattended:
+                if now.present:
+                    log.warning(
+                        "operator %s holds control: the arms follow after a fresh clutch engage",
+                        now.operator,
+                    )
+                elif was.present:
+                    self.presence_halts += 1
+                    log.warning("%s: halting both arms; re-engage the clutch to resume", now.reason)
+                else:
+                    log.warning("%s: the arms hold", now.reason)
             before = arms
-            arms = step_arms(arms, inputs, cfg, self.ik, t_s, dt, estop or robot_silent)
+            arms = step_arms(
+                arms, inputs, cfg, self.ik, t_s, dt, estop or robot_silent, not now.present
+            )
             if t_frame_s is not None:
                 stale = codes.SafetyCode.STALE_INPUT_HALT
                 self.stale_halts += sum(
@@ -324,6 +375,8 @@ class EngineStage:
                     1.0 / frame_period_s if frame_period_s > 0 else 0.0,
                     force,
                     (t_s - t_robot_s) * 1e3,
+                    estop_by,
+                    now,
                 )
                 self._publish_status(seq, arms, cfg, t_s, rate, extra)
             self._cycle_ms[self._cycles_timed % _CYCLE_WINDOW] = (
@@ -339,6 +392,18 @@ class EngineStage:
                 rate.sleep(self.frame_arrived, hold)
             else:
                 rate.sleep()
+
+    def _presence(self, now_s: float) -> presence.Presence:
+        msg, _ = self.lease.take()
+        lease = (
+            presence.Lease(msg.held, msg.operator, msg.reason)
+            if isinstance(msg, messages.OperatorLease)
+            else None
+        )
+        self.presence = presence.judge(
+            lease, self.lease.age_s(now_s), self.cfg.lease_timeout_s, self.cfg.unattended
+        )
+        return self.presence
 
     def cycle_p99_ms(self) -> float:
         """99th percentile of the last cycles' work [ms] (the order statistic; 0: none)."""
@@ -411,6 +476,11 @@ class EngineStage:
             t_filter_us=sum(t.filter_us for t in times),
             hysteresis=cfg.thresholds.hysteresis,
             dwell_s=cfg.thresholds.dwell_s,
+            estop_source=extra.estop_by[0],
+            estop_reason=extra.estop_by[1],
+            operator_present=extra.operator.present,
+            operator=extra.operator.operator,
+            presence=extra.operator.reason,
         )
         self._pub_status.put(messages.encode(status))
 
@@ -422,6 +492,9 @@ class _EngineExtra:
     capture_rate_hz: float
     force: dict[str, float]
     robot_age_ms: float
+    estop_by: tuple[str, str]
+    """(source, reason) of the e-stop in force."""
+    operator: presence.Presence
 
 
 def step_arms(
@@ -432,9 +505,11 @@ def step_arms(
     t_s: float,
     dt_s: float,
     halt: bool,
+    no_operator: bool = False,
 ) -> dict[str, teleop.ArmTeleop]:
     """One engine cycle for both arms (``inputs``: this cycle's new frame, or None).
 
+    ``halt``: an e-stop (or a silent robot); ``no_operator``: no live operator lease.
     The right arm first, then the left judged against the right arm's new target.
     """
     out = dict(arms)
@@ -442,7 +517,7 @@ def step_arms(
         hand = inputs[s] if inputs is not None else None
         out[s] = teleop.step(
             out[s], hand, cfg, ik[s], t_s, dt_s, halt, time.perf_counter,
-            other=out["l" if s == "r" else "r"],
+            other=out["l" if s == "r" else "r"], no_operator=no_operator,
         )  # fmt: skip
     return out
 
