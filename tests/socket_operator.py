@@ -111,7 +111,7 @@ class SocketOperator:
                     "request_uuid": m["request_uuid"],
                 }
                 if self.answer_delay_s > 0:  # a page whose main thread is busy
-                    threading.Timer(self.answer_delay_s, self._send, (answer,)).start()
+                    threading.Timer(self.answer_delay_s, self._send_quietly, (answer,)).start()
                 else:
                     self._send(answer)
             return
@@ -142,6 +142,10 @@ class SocketOperator:
 
     def _send(self, msg: dict[str, Any]) -> None:
         self._ws.send(msgspec.msgpack.encode(msg))
+
+    def _send_quietly(self, msg: dict[str, Any]) -> None:
+        with contextlib.suppress(Exception):  # a late answer after the tab closed
+            self._send(msg)
 
     def _uuid(self, kind: str, label: str, timeout_s: float = 20.0) -> str:
         deadline = time.monotonic() + timeout_s

@@ -3,7 +3,7 @@
 The rule is pure and tested with hypothesis; then the real console with the synthetic
 operator moving the skeleton, one tab that answers its probes at once and one whose page
 answers 400 ms late (a weak PC): the slow tab gets far fewer windows, the fast one keeps the
-scene rate, and both still see the newest state.
+scene rate, and only the slow one is shown the light view's link (console/light_view.py).
 """
 
 from __future__ import annotations
@@ -111,6 +111,9 @@ def test_a_tab_whose_page_answers_late_gets_fewer_updates_and_a_quick_one_keeps_
         assert n_slow < n_quick / 3, (n_slow, n_quick)
         slow_id = max(ids, key=lambda i: console.pacer.rtt_s(i) or 0.0)
         assert console.pacer.interval_s(slow_id) > 0.5
+        # The slow page is told why the e-stop waits for it, and where the light view is.
+        assert "Open the light view" in slow.html() and "?fixedDpr=0.3" in slow.html()
+        assert "light view" not in quick.html()
     finally:
         quick.close()
         slow.close()

@@ -295,6 +295,18 @@ def test_operator_tunes_the_engine_supervisors_cannot_and_losing_the_operator_ha
                 estops.wait_for(lambda m: not m.engaged and "re-armed" in m.reason)
                 sup.get_by_text("Armed · e-stop released").wait_for(timeout=10_000)
 
+                # The keyboard e-stop: Escape, wherever the focus is on the operator's page.
+                n_estops = len(estops.snapshot())
+                op.keyboard.press("Escape")
+                estops.wait_for(
+                    lambda m: (
+                        m.engaged and "pressed" in m.reason and len(estops.snapshot()) > n_estops
+                    )
+                )
+                sup.get_by_text("E-STOP ENGAGED", exact=True).wait_for(timeout=10_000)
+                op.get_by_role("button", name="Re-arm").click()
+                sup.get_by_text("Armed · e-stop released").wait_for(timeout=10_000)
+
                 # Closing the operator's tab engages the e-stop.
                 op.close()
                 estops.wait_for(lambda m: m.engaged and "tab closed" in m.reason)

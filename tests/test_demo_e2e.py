@@ -110,3 +110,60 @@ def test_the_demo_session_is_recorded_with_every_stage(demo_run, record_dir) -> 
     assert not info.truncated and not info.foreign, info
     for key in (keys.CAPTURE_FRAME, keys.ENGINE_TARGETS, keys.ENGINE_STATUS, keys.ROBOT_STATE):
         assert info.counts.get(key, 0) > 100, (key, info.counts)
+
+
+def _children(pid: int) -> dict[str, int]:
+    """The demo's stage processes by stage name (``python -m gulim_console <stage> ...``)."""
+    from pathlib import Path
+
+    out: dict[str, int] = {}
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        for kid in (task / "children").read_text().split():
+            args = Path(f"/proc/{kid}/cmdline").read_bytes().decode().split("\0")
+            if "gulim_console" in args:
+                out[args[args.index("gulim_console") + 1]] = int(kid)
+    return out
+
+
+def test_a_demo_whose_console_dies_goes_on_with_the_arms_held() -> None:
+    import os
+    import signal
+    import time
+
+    from tests.buslib import wait_listening
+
+    port, http = free_port(), free_port()
+    proc = subprocess.Popen(
+        [
+            *(sys.executable, "-m", "gulim_console", "demo", "--duration", "25"),
+            *("--listen", f"tcp/127.0.0.1:{port}", "--port", str(http)),
+            *("--no-record", "--no-camera"),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    session = connect(port)
+    status = Recorder(session, keys.ENGINE_STATUS, messages.EngineStatus)
+    try:
+        wait_listening(http, timeout_s=60.0)
+        status.wait_for(lambda m: True, timeout_s=60.0)
+        os.kill(_children(proc.pid)["console"], signal.SIGKILL)
+        t_kill = time.monotonic()
+        time.sleep(3.0)
+        assert proc.poll() is None, "the demo ended with its console"
+        after = [m for t, m in status.snapshot() if t > t_kill + 1.0]
+        assert after, "the engine stopped publishing"
+        # Nobody took control: the engine held the arms before and after, and says why.
+        assert all(not m.operator_present for m in after)  # type: ignore[attr-defined]
+        assert "no operator" in after[-1].presence  # type: ignore[attr-defined]
+        out, err = proc.communicate(timeout=60)
+    finally:
+        status.close()
+        session.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-2000:]
+    assert "stage console exited" in err
+    m = re.search(r"commands sent (\d+)", out)
+    assert m and int(m.group(1)) > 2500, out

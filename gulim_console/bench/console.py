@@ -40,6 +40,7 @@ from gulim_console.bench.browser import BENCH_TOKEN, CHROMIUM, CHROMIUM_ARGS, ta
 from gulim_console.bench.latency import cpu_s
 from gulim_console.bus import keys, messages
 from gulim_console.bus.session import BusConfig, open_session
+from gulim_console.console.light_view import LIGHT_DPR, light_url
 from gulim_console.errors import GulimError
 
 # viser's websocket lives in a Web Worker (out of Playwright's sight); each batch of
@@ -382,11 +383,27 @@ def run(
                 after = watch.wait(1.0)
                 still_operator = op.get_by_text("You are the OPERATOR").count() > 0
                 estop: dict[str, Any] = {}
+                if estop_presses and not still_operator:
+                    # The presses need an operator: take control again (reported above).
+                    print("the operator lost the lease; taking it again", file=sys.stderr)
+                    take_control(op)
                 if estop_presses:
                     from gulim_console.bench import estop_press
 
                     print(f"pressing the e-stop {estop_presses} times", file=sys.stderr)
                     estop = estop_press.measure(op, watch.session, estop_presses)
+                    # The same presses from the light view (console/light_view.py), in a
+                    # fresh tab of the operator's browser that takes control over.
+                    light = op_browser.new_context(viewport={"width": 1440, "height": 900})
+                    lpage = light.new_page()
+                    lpage.goto(f"http://127.0.0.1:{port}/{light_url()}")
+                    lpage.get_by_text("Supervisor · read-only").wait_for(timeout=300_000)
+                    take_control(lpage)
+                    op.close()  # one operator's page on the machine, as before
+                    print(f"and {estop_presses} times from the light view", file=sys.stderr)
+                    lite = estop_press.measure(lpage, watch.session, estop_presses, seed=1)
+                    estop |= {f"light_{k}": v for k, v in lite.items()}
+                    estop["light_view_dpr"] = LIGHT_DPR
             finally:
                 for ws in sockets:
                     ws.close()
@@ -470,6 +487,14 @@ def run(
             f"{estop['estop_key_to_bus_ms_p50']:.0f} / p99 {estop['estop_key_to_bus_ms_p99']:.0f}; "
             f"JavaScript round trip into the page p50 {estop['page_roundtrip_ms_p50']:.0f} / "
             f"p99 {estop['page_roundtrip_ms_p99']:.0f}"
+        )
+        lines.append(
+            f"the same from the light view (3D at {100 * LIGHT_DPR:.0f} % resolution) [ms]: "
+            f"p50 {estop['light_estop_to_bus_ms_p50']:.0f}, p99 "
+            f"{estop['light_estop_to_bus_ms_p99']:.0f}, "
+            f"max {estop['light_estop_to_bus_ms_max']:.0f}; "
+            f"JavaScript round trip p50 {estop['light_page_roundtrip_ms_p50']:.0f} / p99 "
+            f"{estop['light_page_roundtrip_ms_p99']:.0f}"
         )
     emit("console", figures, json_path, lines)
     return 0

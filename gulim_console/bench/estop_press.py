@@ -74,10 +74,6 @@ def measure(page: Any, session: zenoh.Session, presses: int, seed: int = 0) -> d
     roundtrip: list[float] = []
     try:
         button = page.get_by_role("button", name="EMERGENCY STOP")
-        box = button.bounding_box(timeout=60_000)
-        if box is None:
-            raise GulimError("the EMERGENCY STOP button is not on the operator's page")
-        x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
         rearm = page.get_by_role("button", name="Re-arm")
         for i in range(presses):
             method = METHODS[i % 2]
@@ -85,6 +81,13 @@ def measure(page: Any, session: zenoh.Session, presses: int, seed: int = 0) -> d
             page.evaluate("1")
             roundtrip.append(1e3 * (time.monotonic() - t))
             time.sleep(rng.uniform(0.3, 0.8))
+            # Where the button is now (a notice above it may have come or gone), untimed.
+            button.scroll_into_view_if_needed(timeout=60_000)
+            box = button.bounding_box(timeout=60_000)
+            if box is None:
+                page.screenshot(path="/tmp/gulim-estop-missing.png")
+                raise GulimError("the EMERGENCY STOP button is not on the operator's page")
+            x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
             t0 = time.monotonic()
             if method == "click":
                 page.mouse.click(x, y)

@@ -55,6 +55,7 @@ from gulim_console.console.camera_panel import CameraPanel
 from gulim_console.console.client_address import client_address
 from gulim_console.console.controls import OperatorControls, SupervisorView
 from gulim_console.console.lease import ControlLease, new_token
+from gulim_console.console.light_view import SlowTabNotice
 from gulim_console.console.pacing import PacingConfig, TabPacer
 from gulim_console.console.panels import StatusPanels, logo_data_uri
 from gulim_console.console.plots import SignalHistory, SignalPlots
@@ -372,6 +373,10 @@ class ConsoleApp:
         """Measure one tab's responsiveness until it leaves (``pacing``)."""
         cfg = self.cfg
         timeout_s = 2.0 * cfg.pace_max_s
+        try:
+            notice = SlowTabNotice(client, order=2.2)
+        except RuntimeError:
+            return  # left at once
         while client.client_id in self.server.get_clients() and not self._closed.is_set():
             t0 = time.monotonic()
             try:
@@ -382,6 +387,10 @@ class ConsoleApp:
                 self.pacer.report(client.client_id, timeout_s)
             except RuntimeError:
                 break  # disconnected
+            try:
+                notice.update(self.pacer.rtt_s(client.client_id))
+            except Exception as exc:  # the tab left between the probe and the notice
+                log.debug("notice of client %d: %s", client.client_id, exc)
             self._closed.wait(cfg.probe_period_s)
         self.pacer.forget(client.client_id)
 
