@@ -20,18 +20,7 @@ import viser
 import zstandard
 from websockets.sync.client import connect
 
-CAMERA = {
-    "type": "ViewerCameraMessage",
-    "wxyz": (1.0, 0.0, 0.0, 0.0),
-    "position": (4.2, 0.5, 2.0),
-    "fov": 0.785,
-    "near": 0.01,
-    "far": 1000.0,
-    "image_height": 900,
-    "image_width": 1440,
-    "look_at": (0.1, 0.45, 0.72),
-    "up_direction": (0.0, 0.0, 1.0),
-}
+from gulim_console.bench.console import VIEWER_CAMERA as CAMERA
 
 
 class SocketOperator:

@@ -28,25 +28,13 @@ import zstandard
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from gulim_console.bench.console import VIEWER_CAMERA as _CAMERA
 from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.console import wire_guard
 from gulim_console.console.app import ConsoleApp, ConsoleConfig
 from gulim_console.console.wire_guard import plausible_value
 from tests.buslib import free_port
 from tests.test_console_roles import TOKEN, _gui_update
-
-_CAMERA = {
-    "type": "ViewerCameraMessage",
-    "wxyz": (1.0, 0.0, 0.0, 0.0),
-    "position": (4.2, 0.5, 2.0),
-    "fov": 0.785,
-    "near": 0.01,
-    "far": 1000.0,
-    "image_height": 900,
-    "image_width": 1440,
-    "look_at": (0.1, 0.45, 0.72),
-    "up_direction": (0.0, 0.0, 1.0),
-}
 
 
 def _wait(pred: Callable[[], object], what: str, timeout_s: float = 10.0) -> None:

@@ -160,6 +160,22 @@ SUPERVISOR_KINDS = ("browser", "socket")
 """What a supervisor is in the bench: a Chromium tab (default) or a websocket client."""
 
 
+VIEWER_CAMERA = {
+    "type": "ViewerCameraMessage",
+    "wxyz": (1.0, 0.0, 0.0, 0.0),
+    "position": (4.2, 0.5, 2.0),
+    "fov": 0.785,
+    "near": 0.01,
+    "far": 1000.0,
+    "image_height": 900,
+    "image_width": 1440,
+    "look_at": (0.1, 0.45, 0.72),
+    "up_direction": (0.0, 0.0, 1.0),
+}
+"""The camera report a viser page sends first; only then does the server count it as a
+client. Every browserless tab (the bench's, the tests') sends this one."""
+
+
 class _SocketSupervisor:
     """A supervisor without a browser: viser's websocket, read on a thread, one count per
     message batch (as a tab's worker posts them), against this process's clock."""
@@ -177,22 +193,7 @@ class _SocketSupervisor:
         )
         # A viser client reports its camera first; only then does the server count it as
         # connected (and the console draw for it), as for a tab.
-        self._ws.send(
-            msgspec.msgpack.encode(
-                {
-                    "type": "ViewerCameraMessage",
-                    "wxyz": (1.0, 0.0, 0.0, 0.0),
-                    "position": (4.2, 0.5, 2.0),
-                    "fov": 0.785,
-                    "near": 0.01,
-                    "far": 1000.0,
-                    "image_height": 900,
-                    "image_width": 1440,
-                    "look_at": (0.1, 0.45, 0.72),
-                    "up_direction": (0.0, 0.0, 1.0),
-                }
-            )
-        )
+        self._ws.send(msgspec.msgpack.encode(VIEWER_CAMERA))
         self.batches = 0
         self.bytes = 0
         self._thread = threading.Thread(target=self._read, daemon=True)

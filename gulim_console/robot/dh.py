@@ -8,7 +8,7 @@ of an arm (``yumi_link_0_{s}``) sits at ``T_base_arm0(side)``; D-H frame j
 (``yumi_link_{j}_{s}``) follows eq. (A1),
 ``T_{j-1,j} = Rz(θ_j + off_j) · Tz(d_j) · Tx(a_j) · Rx(α_j)``, and frame 7 is the flange.
 
-Errata applied (see ``/work/shared/BRIEF.md``):
+Errata applied (the paper's appendix as printed, corrected):
 
 * A4 as printed is not a rotation; element (1, 2) (1-based) is corrected from 0.107 to
   −0.107, which makes it the mirror of A5 about the XZ plane.
