@@ -299,7 +299,7 @@ def test_real_axis_export_loads_in_metres_with_the_documented_indicators() -> No
                 0.737, abs=0.005
             )
             assert hands.finger_indicator(skel, q[i], side, "index") == pytest.approx(
-                0.880, abs=0.005
+                0.887, abs=0.005
             )
 
 

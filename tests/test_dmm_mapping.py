@@ -29,7 +29,7 @@ def test_transform_is_taken_once_and_never_reindexed(p_r, q_r, p_h0, q_h0, p_h1,
     s = dmm.step(s, False, p_h1, q_h1)  # released, hand moved
     s = dmm.step(s, True, p_h2, q_h2)  # re-engaged: no new offset
     assert np.allclose(s.p_target_m - p_h2, p_r - p_h0, atol=1e-9)
-    expected = quat.multiply(quat.multiply(q_r, quat.inverse(q_h0)), q_h2)
+    expected = quat.multiply(quat.multiply(q_h2, quat.inverse(q_h0)), q_r)
     assert quat.angle_between(s.q_target_wxyz, expected) < 1e-6
 
 

@@ -14,6 +14,7 @@ from gulim_console.capture.hands import (
     P_BVH_TO_ROBOT,
     R_FIX,
     bvh_to_robot_rotation,
+    finger_bend_rad,
     finger_indicator,
     hand_pose_robot,
 )
@@ -48,6 +49,8 @@ def test_frame_signals_equal_the_per_hand_functions_and_the_arm_angle(
         s = signals[side]
         assert s.z_ind == pytest.approx(finger_indicator(PN59, q, side, "index"), abs=1e-12)
         assert s.z_mid == pytest.approx(finger_indicator(PN59, q, side, "middle"), abs=1e-12)
+        assert s.bend_ind_rad == pytest.approx(finger_bend_rad(PN59, q, side, "index"), abs=1e-9)
+        assert s.bend_mid_rad == pytest.approx(finger_bend_rad(PN59, q, side, "middle"), abs=1e-9)
         p_m, q_m = hand_pose_robot(PN59, p, q, side)
         np.testing.assert_allclose(s.p_m, p_m, atol=1e-15)
         np.testing.assert_allclose(s.q_wxyz, q_m, atol=1e-12)

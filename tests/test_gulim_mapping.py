@@ -29,14 +29,15 @@ def test_engaging_clutch_does_not_move_robot(p_r, q_r, p_h, q_h) -> None:
 
 
 @given(p_r=pos, q_r=raw_q, p_h0=pos, q_h0=raw_q, p_h1=pos, q_h1=raw_q)
-def test_engaged_displacement_and_rotation_follow_eqs_5_and_6(
+def test_engaged_displacement_and_rotation_follow_eqs_5_and_6_in_world_axes(
     p_r, q_r, p_h0, q_h0, p_h1, q_h1
 ) -> None:
     s = gulim.step(gulim.start(p_r, q_r), True, p_h0, q_h0)
     s = gulim.step(s, True, p_h1, q_h1)
     np.testing.assert_allclose(s.p_target_m - p_r, p_h1 - p_h0, atol=1e-12)
-    q_delta = quat.multiply(quat.normalize(q_r), quat.inverse(quat.normalize(q_h0)))
-    assert same_rotation(s.q_target_wxyz, quat.multiply(q_delta, quat.normalize(q_h1)))
+    # The hand's turn since the engage, in world axes, applied to the gripper in world axes.
+    turn = quat.multiply(quat.normalize(q_h1), quat.inverse(quat.normalize(q_h0)))
+    assert same_rotation(s.q_target_wxyz, quat.multiply(turn, quat.normalize(q_r)))
 
 
 @given(p_r=pos, q_r=raw_q, p_h0=pos, q_h0=raw_q, p_h1=pos, q_h1=raw_q, p_h2=pos, q_h2=raw_q)

@@ -15,6 +15,7 @@ from gulim_console.capture.hands import (
     R_FIX,
     bvh_to_robot_position,
     bvh_to_robot_rotation,
+    finger_bend_rad,
     finger_indicator,
     fingertip_relative_q,
     hand_pose_robot,
@@ -51,13 +52,39 @@ def _curled_frame(
     side: Side, finger: Finger, theta_rad: float, q_hand_world: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """World pose of PN59 with one finger curled by ``theta_rad`` in total (pure curl)."""
-    local_q = identity_rotations(PN59)
     shares = (0.1, 0.4, 0.3, 0.2)
-    for bone, share in zip(finger_chain(side, finger), shares, strict=True):
-        local_q[PN59.index(bone)] = quat.from_axis_angle(CURL_AXIS[side], share * theta_rad)
+    return _finger_frame(side, finger, [s * np.degrees(theta_rad) for s in shares], q_hand_world)
+
+
+def _finger_frame(
+    side: Side,
+    finger: Finger,
+    joints_deg: list[float],
+    q_hand_world: np.ndarray | None = None,
+    abduction_deg: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """World pose of PN59 with one finger's joints (InHand, MCP, PIP, DIP) flexed [deg].
+
+    ``abduction_deg`` swings the MCP joint sideways (about the palm normal) as well.
+    """
+    local_q = identity_rotations(PN59)
+    for k, (bone, deg) in enumerate(zip(finger_chain(side, finger), joints_deg, strict=True)):
+        q = quat.from_axis_angle(CURL_AXIS[side], np.radians(deg))
+        if k == 1 and abduction_deg:
+            q = quat.multiply(quat.from_axis_angle(Y, np.radians(abduction_deg)), q)
+        local_q[PN59.index(bone)] = q
     if q_hand_world is not None:
         local_q[PN59.index(hand_bone(side))] = q_hand_world  # parents are identity
     return world_poses(PN59, DEFAULT_ROOT_P_M, local_q)
+
+
+def _z(side: Side, finger: Finger, joints_deg: list[float], **kw) -> float:
+    return finger_indicator(PN59, _finger_frame(side, finger, joints_deg, **kw)[1], side, finger)
+
+
+# A tight fist (MCP 90°, PIP 100–110°, DIP 70–80°: 250–280° in all), a partial bend, a
+# hyperextended finger, human joint ranges.
+TIGHT_FISTS = [[0.0, 90.0, 100.0, 70.0], [5.0, 90.0, 110.0, 80.0], [0.0, 95.0, 105.0, 75.0]]
 
 
 @pytest.mark.parametrize("side", SIDES)
@@ -86,11 +113,72 @@ def test_indicator_is_cos_half_curl_for_both_hands(
 
 @pytest.mark.parametrize("side", SIDES)
 @pytest.mark.parametrize("finger", FINGERS)
-def test_indicator_falls_monotonically_as_the_finger_curls(side: Side, finger: Finger) -> None:
-    thetas = np.radians(np.linspace(0.0, 180.0, 91))
-    z = [finger_indicator(PN59, _curled_frame(side, finger, t)[1], side, finger) for t in thetas]
-    assert np.all(np.diff(z) < 0.0)
-    assert z[0] == pytest.approx(1.0) and z[-1] == pytest.approx(0.0, abs=1e-12)
+def test_more_curl_always_reads_as_more_bent_up_to_a_full_fist(side: Side, finger: Finger) -> None:
+    thetas = np.radians(np.linspace(0.0, 300.0, 151))
+    frames = [_curled_frame(side, finger, t)[1] for t in thetas]
+    bend = np.array([finger_bend_rad(PN59, q, side, finger) for q in frames])
+    z = np.array([finger_indicator(PN59, q, side, finger) for q in frames])
+    np.testing.assert_allclose(bend, thetas, atol=1e-9)  # no fold-back past 180°
+    assert np.all(np.diff(z) <= 0.0)
+    below = thetas < np.pi - 1e-9
+    assert np.all(np.diff(z[below]) < 0.0)
+    assert z[0] == pytest.approx(1.0) and np.all(z[~below] == pytest.approx(0.0, abs=1e-12))
+
+
+@pytest.mark.parametrize("side", SIDES)
+@pytest.mark.parametrize("finger", FINGERS)
+@pytest.mark.parametrize("fist", TIGHT_FISTS)
+def test_a_tight_fist_reads_bent_for_both_thresholds(
+    side: Side, finger: Finger, fist: list[float]
+) -> None:
+    # The paper's indicator on the tip's total rotation read these as an open hand.
+    z = _z(side, finger, fist)
+    assert z < 0.2 and z < 0.5
+    q = _finger_frame(side, finger, fist)[1]
+    assert np.degrees(finger_bend_rad(PN59, q, side, finger)) == pytest.approx(sum(fist))
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_clenching_from_a_grip_to_a_tight_fist_never_opens_the_gripper(side: Side) -> None:
+    # The index goes from just past Tz_ind to a tight fist, 1° at a time: always bent.
+    for total in np.arange(160.0, 281.0, 1.0):
+        joints = [0.0, 0.36 * total, 0.38 * total, 0.26 * total]
+        assert _z(side, "index", joints) < 0.2, total
+        assert _z(side, "middle", joints) < 0.5, total
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_a_partial_bend_and_a_hyperextended_finger_read_not_bent(side: Side) -> None:
+    assert 0.5 < _z(side, "middle", [0.0, 30.0, 40.0, 20.0]) < 0.8  # 90°: half way
+    assert _z(side, "index", [0.0, -30.0, 0.0, 0.0]) == pytest.approx(1.0)  # bent back
+    assert _z(side, "index", [0.0, -20.0, -10.0, -5.0]) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_a_segment_bending_backwards_only_subtracts_its_own_angle(side: Side) -> None:
+    # The artefact of the real pn_axis_fingers take: one joint's angle has the wrong sign.
+    q = _finger_frame(side, "index", [0.0, 90.0, -10.0, 80.0])[1]
+    assert np.degrees(finger_bend_rad(PN59, q, side, "index")) == pytest.approx(160.0)
+    assert _z(side, "index", [0.0, 95.0, -10.0, 100.0]) < 0.2  # still a grip
+
+
+@pytest.mark.parametrize("side", SIDES)
+@pytest.mark.parametrize("frozen", [1, 2, 3])
+def test_a_fist_with_one_frozen_joint_sensor_still_engages_the_clutch(
+    side: Side, frozen: int
+) -> None:
+    # One joint stuck straight: the other two of a tight fist still exceed 120°.
+    fist = [0.0, 90.0, 105.0, 75.0]
+    fist[frozen] = 0.0
+    assert _z(side, "middle", fist) < 0.5
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_spreading_the_fingers_sideways_is_not_a_bend(side: Side) -> None:
+    z_spread = _z(side, "index", [0.0, 0.0, 0.0, 0.0], abduction_deg=20.0)
+    assert z_spread == pytest.approx(1.0)
+    z_bent = _z(side, "index", [0.0, 60.0, 50.0, 30.0], abduction_deg=20.0)
+    assert z_bent == pytest.approx(np.cos(np.radians(140.0) / 2.0), abs=1e-9)
 
 
 @pytest.mark.parametrize("side", SIDES)
@@ -197,7 +285,7 @@ def test_real_recording_relaxed_hand_reads_not_bent(axis_recording) -> None:
     # Measured values, documented in capture/hands.py.
     for side in SIDES:
         assert relaxed[(side, "middle")].mean() == pytest.approx(0.737, abs=0.005)
-        assert relaxed[(side, "index")].mean() == pytest.approx(0.880, abs=0.005)
+        assert relaxed[(side, "index")].mean() == pytest.approx(0.887, abs=0.005)
 
 
 def test_real_recording_bvh_frame_z_is_the_mirrored_068_of_sources(axis_recording) -> None:

@@ -1,6 +1,7 @@
 """What the engine reads of one capture frame, compiled: one kernel call per frame.
 
-For each hand: the index and middle finger indicators (``hands.finger_indicator``), the
+For each hand: the index and middle finger indicators and bends (``hands.finger_indicator``,
+``hands.finger_bend_rad``), the
 wrist position and the F_handM orientation in robot axes (``hands.hand_pose_robot``) and
 the operator's arm angle (``kinematics.arm_angle.operator_arm_angle``). Those functions
 define and document the values, checking the whole frame on every call; here the frame is
@@ -9,8 +10,9 @@ engine's 250 Hz path: in numpy the same took some 80 µs a frame, most of it the
 dispatch of about a hundred calls on 3- and 4-vectors). A property test holds the two to
 1e-12.
 
-The indicator is computed in closed form: ``canonical(inverse(q_hand) ⊗ q_tip)`` has
-``w = |q_hand · q_tip| / (|q_hand| |q_tip|)``, which is ``z`` (see ``hands``).
+The bend is the sum over the finger's joints of ``2 atan2(±z, w)`` of each joint's rotation
+relative to its parent (canonical, w >= 0; ``+z`` on the right hand, ``-z`` on the left),
+the indicator ``cos(clip(bend, 0, π) / 2)`` (see ``hands``).
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import types
 
-from gulim_console.capture.hands import P_BVH_TO_ROBOT, R_FIX
-from gulim_console.capture.skeleton import Side, Skeleton, fingertip_bone, hand_bone
+from gulim_console.capture.hands import MAX_CHAIN, P_BVH_TO_ROBOT, R_FIX, finger_joint_chain
+from gulim_console.capture.skeleton import Side, Skeleton, hand_bone
 from gulim_console.errors import CaptureError
 from gulim_console.jit import kernel
 from gulim_console.kinematics.arm_angle import NEAR_SINGULAR_SIN
@@ -42,8 +44,8 @@ _ERRORS = {
 _UNIT_TOL_SQ = 2e-3
 """``| |q|² − 1 |`` allowed with ``unit=True``: |q| within 1e-3 of 1."""
 
-_N_OUT = 10
-"""Per hand: z_ind, z_mid, p (3), q wxyz (4), arm angle."""
+_N_OUT = 12
+"""Per hand: z_ind, z_mid, p (3), q wxyz (4), arm angle, bend_ind, bend_mid."""
 
 
 class HandSignals(NamedTuple):
@@ -60,6 +62,10 @@ class HandSignals(NamedTuple):
     arm_angle_rad: float
     """The operator's arm angle [rad], as ``operator_arm_angle``; NaN: undefined, not asked
     for, or the frame has no arm bones."""
+    bend_ind_rad: float = 0.0
+    """Index finger bend along its joints [rad], as ``hands.finger_bend_rad``."""
+    bend_mid_rad: float = 0.0
+    """Middle finger bend along its joints [rad], as ``hands.finger_bend_rad``."""
 
 
 def frame_signals(
@@ -87,33 +93,48 @@ def frame_signals(
     if p.shape != (n, 3):
         raise CaptureError(f"positions must have shape ({n}, 3), got {p.shape}")
     out = np.empty((2, _N_OUT))
-    status = _signals(p, q, _bones(skel.names), _CONST, arm_angle, unit, out)
+    bones, chains = _bones(skel)
+    status = _signals(p, q, bones, chains, _CONST, arm_angle, unit, out)
     if status != _OK:
         raise CaptureError(_ERRORS[status])
     return {
-        s: HandSignals(float(row[0]), float(row[1]), row[2:5], row[5:9], float(row[9]))
+        s: HandSignals(
+            float(row[0]),
+            float(row[1]),
+            row[2:5],
+            row[5:9],
+            float(row[9]),
+            float(row[10]),
+            float(row[11]),
+        )
         for s, row in zip(SIDES, out, strict=True)
     }
 
 
 @functools.lru_cache(maxsize=16)
-def _bones(names: tuple[str, ...]) -> np.ndarray:
-    """Per side: hand, index tip, middle tip, upper arm, forearm (-1: no such bone)."""
-    index = {name: i for i, name in enumerate(names)}
+def _bones(skel: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """Per side: hand, upper arm, forearm (-1: no such bone); and each finger's joint chain.
+
+    The chains have shape (2 sides, 2 fingers, MAX_CHAIN + 1): the hand, then the bones out
+    to the fingertip bone, padded with -1.
+    """
+    index = {name: i for i, name in enumerate(skel.names)}
     rows = []
-    for side in SIDES:
+    chains = np.full((2, 2, MAX_CHAIN + 1), -1, dtype=np.int64)
+    for k, side in enumerate(SIDES):
         prefix = "Right" if side == "r" else "Left"
-        wanted = (hand_bone(side), fingertip_bone(side, "index"), fingertip_bone(side, "middle"))
-        missing = [b for b in wanted if b not in index]
-        if missing:
-            raise CaptureError(f"skeleton has no bone {missing[0]!r}")
+        if hand_bone(side) not in index:
+            raise CaptureError(f"skeleton has no bone {hand_bone(side)!r}")
+        for f, finger in enumerate(("index", "middle")):
+            chain = finger_joint_chain(skel, side, finger)  # type: ignore[arg-type]
+            chains[k, f, : len(chain)] = chain
         rows.append(
-            [index[b] for b in wanted]
-            + [index.get(f"{prefix}Arm", -1), index.get(f"{prefix}ForeArm", -1)]
+            [index[hand_bone(side)], index.get(f"{prefix}Arm", -1), index.get(f"{prefix}ForeArm", -1)]
         )
     out = np.array(rows, dtype=np.int64)
     out.flags.writeable = False
-    return out
+    chains.flags.writeable = False
+    return out, chains
 
 
 # Rows: the axis relabelling P (3), q_P, then q_P* ⊗ q_fix(side) for each side (``hands``:
@@ -129,6 +150,7 @@ _CONST.flags.writeable = False
 _M = types.float64[:, ::1]
 _MR = types.Array(types.float64, 2, "C", readonly=True)
 _IR = types.Array(types.int64, 2, "C", readonly=True)
+_IR3 = types.Array(types.int64, 3, "C", readonly=True)
 
 
 @kernel(types.float64(_M, _MR, types.int64, types.int64, types.int64))
@@ -162,9 +184,16 @@ def _sew_down(p: F64, const: F64, i_s: int, i_e: int, i_w: int) -> float:
     return math.atan2(nx * cx + ny * cy + nz * cz, rx * ex + ry * ey + rz * ez)
 
 
-@kernel(types.int64(_M, _M, _IR, _MR, types.boolean, types.boolean, _M))
+@kernel(types.int64(_M, _M, _IR, _IR3, _MR, types.boolean, types.boolean, _M))
 def _signals(
-    p: F64, q: F64, bones: np.ndarray, const: F64, arm_angle: bool, unit: bool, out: F64
+    p: F64,
+    q: F64,
+    bones: np.ndarray,
+    chains: np.ndarray,
+    const: F64,
+    arm_angle: bool,
+    unit: bool,
+    out: F64,
 ) -> int:
     n = q.shape[0]
     for i in range(n):
@@ -181,12 +210,24 @@ def _signals(
     for k in range(2):
         h = bones[k, 0]
         hw, hx, hy, hz = q[h, 0], q[h, 1], q[h, 2], q[h, 3]
-        hn = hw * hw + hx * hx + hy * hy + hz * hz
+        curl_sign = 1.0 if k == 0 else -1.0
         for f in range(2):
-            t = bones[k, 1 + f]
-            tw, tx, ty, tz = q[t, 0], q[t, 1], q[t, 2], q[t, 3]
-            dot = hw * tw + hx * tx + hy * ty + hz * tz
-            out[k, f] = abs(dot) / math.sqrt(hn * (tw * tw + tx * tx + ty * ty + tz * tz))
+            bend = 0.0
+            for j in range(1, chains.shape[2]):
+                c = chains[k, f, j]
+                if c < 0:
+                    break
+                a = chains[k, f, j - 1]
+                aw, ax, ay, az = q[a, 0], q[a, 1], q[a, 2], q[a, 3]
+                cw, cx, cy, cz = q[c, 0], q[c, 1], q[c, 2], q[c, 3]
+                # inverse(q_a) ⊗ q_c, w and z (unnormalised: atan2 ignores the scale).
+                rw = aw * cw + ax * cx + ay * cy + az * cz
+                rz = curl_sign * (aw * cz - ax * cy + ay * cx - az * cw)
+                if rw < 0.0:
+                    rw, rz = -rw, -rz
+                bend += 2.0 * math.atan2(rz, rw)
+            out[k, 10 + f] = bend
+            out[k, f] = math.cos(min(max(bend, 0.0), math.pi) / 2.0)
         # Wrist position relabelled: P p.
         for r in range(3):
             out[k, 2 + r] = const[r, 0] * p[h, 0] + const[r, 1] * p[h, 1] + const[r, 2] * p[h, 2]
@@ -208,7 +249,7 @@ def _signals(
         out[k, 7] = sign * (ry / norm)
         out[k, 8] = sign * (rz / norm)
         out[k, 9] = math.nan
-        i_s, i_e = bones[k, 3], bones[k, 4]
+        i_s, i_e = bones[k, 1], bones[k, 2]
         if arm_angle and i_s >= 0 and i_e >= 0:
             out[k, 9] = _sew_down(p, const, i_s, i_e, h)
     return _OK

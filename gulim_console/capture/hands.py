@@ -1,36 +1,40 @@
 """Hand and fingertip frames of one skeleton frame: gesture indicators and the hand pose.
 
-Gesture indicator (the project's reading of section IV-A of the paper)
------------------------------------------------------------------------
+Gesture indicator: the finger's bend along its joint chain
+-----------------------------------------------------------
 The paper calls a finger bent when "the z component of the quaternion of the fingertip frame
 relative to {F_rhand}" drops below a threshold (``Tz_ind = 0.2`` closes the gripper,
-``Tz_mid = 0.5`` engages the clutch). Its frames came from NeuronDataReader through ROS
-tf, not from BVH bone frames. Read literally on BVH bone frames the indicator does the
-opposite: in the real Axis export ``pn_sit_stand_axis.bvh`` the z component of
-``RightHandMiddle3`` relative to ``RightHand`` is 0.0 for straight fingers and about 0.68
-for the relaxed curl (-0.68 on the left hand), growing as the finger curls.
+``Tz_mid = 0.5`` engages the clutch). Read on the tip's total rotation θ relative to the
+hand, that component is ``cos(θ/2)`` (with a half turn about the curl axis folded in), and
+it folds back past θ = 180°: the index read as bent only between about 157° and 203° of
+total curl, and a real tight fist (250–280°: MCP 90°, PIP 100–110°, DIP 70–80°) read as an
+open hand, opening the gripper and releasing the clutch.
 
-Our reading: the paper's fingertip frame differs from the BVH bone frame by a half turn
-about the finger's curl axis. In this template every bone frame is parallel to the world
-in the T-pose, the fingers point along -X (right) / +X (left), the palm faces -Y, so a
-curl is a rotation about the hand frame's Z axis (+Z right, -Z left). We compute::
+So the bend is measured along the finger's joint chain, joint by joint::
 
-    q_rel = canonical(inverse(q_hand) ⊗ q_tip)        # w >= 0, in the BVH hand frame
-    z     = (q_rel ⊗ q_half)[z],  q_half = (0, 0, 0, 1)  # half turn about the hand's Z
+    bend = Σ_j φ_j,   φ_j = 2 atan2(v_j · a, w_j),   (w_j, v_j) = canonical(q_parent⁻¹ ⊗ q_j)
 
-``q_half`` is the same rotation whether the curl axis is taken as +Z or -Z; using the one
-quaternion ``(0, 0, 0, 1)`` for both hands makes the mirrored left curl give the same sign.
-Working the product out, ``z == q_rel.w``: the indicator is ``cos(θ/2)`` where θ is the
-total rotation of the fingertip relative to the hand, which makes it independent of the
-bone axes and of mirroring. For a pure curl by θ it is 1.0 straight and falls
-monotonically to 0 at θ = 180°, so "bent" is ``z < T`` exactly as the paper writes:
-``Tz_mid = 0.5`` engages the clutch past about 120° of total middle-finger curl and
-``Tz_ind = 0.2`` closes the gripper past about 157° of index curl.
+over the joints from the hand to the fingertip bone (``RightInHandIndex``, ``…Index1``,
+``…Index2``, ``…Index3``): each joint's flexion is the twist of its rotation relative to its
+parent about the curl axis ``a`` (the parent frame's Z: ``+Z`` on the right hand, ``-Z`` on
+the left; in the Perception Neuron template every bone frame is parallel to the world in
+the T-pose, the fingers point along -X (right) / +X (left) and the palm faces -Y).
+Abduction (the finger swinging sideways) does not count; a joint bending backwards (a
+hyperextended or mis-tracked segment) counts negative. Each joint stays well within ±180°,
+so the sum never wraps: more curl always reads as more bend, up to a full fist and beyond.
 
-Measured on ``pn_sit_stand_axis.bvh`` (every frame after the zero reference frame, the
-relaxed hand, fingers not moved on purpose): middle 0.737, index 0.880 on both hands, so
-the relaxed hand reads as NOT bent for either threshold. (The BVH-frame relative z of 0.68
-quoted above corresponds to θ ≈ 86°.)
+The indicator keeps the paper's thresholds for a normal bend::
+
+    z = cos(clip(bend, 0°, 180°) / 2)
+
+1.0 straight (and hyperextended), falling monotonically to 0 at 180° of total curl and
+staying 0 for a tighter fist: ``Tz_mid = 0.5`` engages the clutch past 120° of middle
+finger curl, ``Tz_ind = 0.2`` closes the gripper past about 157° of index curl, as before,
+and clenching harder keeps both. For a planar curl below 180° it is the same number as the
+tip's total rotation gave.
+
+Measured on ``pn_sit_stand_axis.bvh`` (a real Axis export, the relaxed hand, fingers not
+moved on purpose): see ``docs/gestures.md`` for the figures and plots on every recording.
 
 Hand frame in robot axes (section IV-B)
 ---------------------------------------
@@ -71,10 +75,6 @@ P_BVH_TO_ROBOT: F64 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0
 """Axis relabelling BVH -> robot: robot (X, Y, Z) = BVH (Z, X, Y)."""
 P_BVH_TO_ROBOT.flags.writeable = False
 
-Q_HALF_TURN: F64 = np.array([0.0, 0.0, 0.0, 1.0])
-"""Half turn about the hand frame's Z axis (the curl axis line of both hands)."""
-Q_HALF_TURN.flags.writeable = False
-
 
 def _handm_axes_bvh_local(side: Side) -> F64:
     # Columns x_M, y_M, z_M in the BVH hand-bone frame (T-pose bone axes of the template).
@@ -109,17 +109,42 @@ def bvh_to_robot_rotation(R_bvh: F64) -> F64:
     return P_BVH_TO_ROBOT @ np.asarray(R_bvh, dtype=float) @ P_BVH_TO_ROBOT.T
 
 
+CURL_AXIS: dict[str, F64] = {"r": np.array([0.0, 0.0, 1.0]), "l": np.array([0.0, 0.0, -1.0])}
+"""The curl (flexion) axis of a finger joint in its parent bone's frame, per side (BVH)."""
+for _axis in CURL_AXIS.values():
+    _axis.flags.writeable = False
+
+MAX_CHAIN = 6
+"""Most joints between the hand and a fingertip bone that the bend measure follows."""
+
+
+def finger_joint_chain(skel: Skeleton, side: Side, finger: Finger) -> tuple[int, ...]:
+    """Bone indices from the hand to the fingertip bone: the hand first, the tip last.
+
+    Raises:
+        CaptureError: the skeleton has no such hand or fingertip bone, the tip does not
+            hang from the hand, or more than ``MAX_CHAIN`` joints lie between them.
+    """
+    hand, tip = hand_bone(side), fingertip_bone(side, finger)
+    for name in (hand, tip):
+        if name not in skel.names:
+            raise CaptureError(f"skeleton has no bone {name!r}")
+    i_hand = skel.index(hand)
+    chain = [skel.index(tip)]
+    while chain[-1] != i_hand:
+        parent = skel.parents[chain[-1]]
+        if parent < 0 or len(chain) > MAX_CHAIN:
+            raise CaptureError(f"bone {tip!r} does not hang from {hand!r} within {MAX_CHAIN} joints")
+        chain.append(parent)
+    return tuple(reversed(chain))
+
+
 def fingertip_relative_q(skel: Skeleton, q_world: F64, side: Side, finger: Finger) -> F64:
     """Fingertip orientation relative to the hand, in the BVH hand-bone frame.
 
-    Args:
-        skel: the hierarchy the frame belongs to.
-        q_world: world orientations of all bones, wxyz, shape (n, 4).
-        side: "r" or "l".
-        finger: "index" or "middle".
-
-    Returns:
-        ``canonical(inverse(q_hand) ⊗ q_tip)`` (w >= 0), shape (4,).
+    ``canonical(inverse(q_hand) ⊗ q_tip)`` (w >= 0), shape (4,): the tip's total rotation,
+    which the paper's indicator reads (and which folds back past 180°; the gesture uses
+    ``finger_bend_rad`` instead).
 
     Raises:
         CaptureError: on a wrong shape, NaN / infinite or zero quaternions, an unknown
@@ -131,13 +156,11 @@ def fingertip_relative_q(skel: Skeleton, q_world: F64, side: Side, finger: Finge
     return quat.canonical(quat.normalize(quat.multiply(quat.inverse(q_hand), q_tip)))
 
 
-def finger_indicator(skel: Skeleton, q_world: F64, side: Side, finger: Finger) -> float:
-    """The paper's gesture indicator ``z`` for one finger (see the module docstring).
+def finger_bend_rad(skel: Skeleton, q_world: F64, side: Side, finger: Finger) -> float:
+    """Total flexion of one finger along its joint chain [rad] (see the module docstring).
 
-    ``z = (q_rel ⊗ q_half)[z]``: 1.0 for a straight finger, ``cos(θ/2)`` for a total curl θ,
-    the same on both hands. The finger is bent when ``z < T`` (``Tz_ind = 0.2``,
-    ``Tz_mid = 0.5``); the relaxed hand of a real Axis recording reads 0.74 (middle) and
-    0.88 (index), i.e. not bent.
+    0 for a straight finger, about π/2 for a relaxed curl, 4–5 rad for a tight fist;
+    negative when the finger is bent backwards.
 
     Args:
         skel: the hierarchy the frame belongs to.
@@ -145,15 +168,36 @@ def finger_indicator(skel: Skeleton, q_world: F64, side: Side, finger: Finger) -
         side: "r" or "l".
         finger: "index" or "middle".
 
-    Returns:
-        The indicator in [0, 1].
+    Raises:
+        CaptureError: on a wrong shape, NaN / infinite or zero quaternions, a skeleton
+            without the finger's bones.
+    """
+    q = _checked_q(skel, q_world)
+    chain = finger_joint_chain(skel, side, finger)
+    axis = CURL_AXIS[side]
+    total = 0.0
+    for parent, child in zip(chain[:-1], chain[1:], strict=True):
+        rel = quat.canonical(quat.normalize(quat.multiply(quat.inverse(q[parent]), q[child])))
+        total += 2.0 * float(np.arctan2(rel[1:] @ axis, rel[0]))
+    return total
+
+
+def indicator_from_bend(bend_rad: float) -> float:
+    """The gesture indicator of a bend [rad]: ``cos(clip(bend, 0, π) / 2)``, in [0, 1]."""
+    return float(np.cos(min(max(bend_rad, 0.0), np.pi) / 2.0))
+
+
+def finger_indicator(skel: Skeleton, q_world: F64, side: Side, finger: Finger) -> float:
+    """The gesture indicator ``z`` of one finger (see the module docstring).
+
+    1.0 for a straight finger, ``cos(bend/2)`` for a bend below 180°, 0 beyond; the finger
+    is bent when ``z < T`` (``Tz_ind = 0.2``, ``Tz_mid = 0.5``).
 
     Raises:
-        CaptureError: on a wrong shape, NaN / infinite or zero quaternions, an unknown
-            side or finger.
+        CaptureError: on a wrong shape, NaN / infinite or zero quaternions, a skeleton
+            without the finger's bones.
     """
-    q_rel = fingertip_relative_q(skel, q_world, side, finger)
-    return float(quat.multiply(q_rel, Q_HALF_TURN)[3])
+    return indicator_from_bend(finger_bend_rad(skel, q_world, side, finger))
 
 
 def hand_pose_robot(skel: Skeleton, p_world: F64, q_world: F64, side: Side) -> tuple[F64, F64]:

@@ -28,9 +28,12 @@ value or a documented choice, none was fitted to the paper's result):
 * **Reach**: ``R_comf = 0.8 × arm length`` from the shoulder (the normal working area of
   ergonomics is well inside full reach), ``R_max`` = the stretched arm plus 0.15 m of trunk
   lean (lateral functional reach, Brauer et al. 1999). Beyond ``R_max`` the hand cannot go.
-  Forearm roll from the palm-down working posture: comfortable ±50° (Morrey et al. 1981:
-  functional arc of forearm rotation 100°), at most ±110° with shoulder compensation.
-  These are anthropometric, the same for both profiles.
+  The gripper's yaw comes from turning the palm-down hand about the vertical (the mapping
+  reads rotations in world axes, so a turn of the hand about the vertical turns the
+  gripper about the vertical): comfortable ±50°, at most ±110°. These are the forearm
+  rotation figures of Morrey et al. 1981 (functional arc 100°) carried over to a turn that
+  is wrist deviation plus shoulder rotation; grounding them for that motion is still to
+  do. The code calls this angle ``roll``. The same for both profiles.
 
 GuLiM vs DMM is the *only* difference in strategy: under GuLiM, when the next submovement
 would leave the comfortable reach (or roll range), the operator moves as far as is
@@ -77,7 +80,7 @@ CARRY_Z_M = 0.10
 PLACE_TCP_Z_M = TABLE_TOP_Z_M + BLOCK_SIZE_M / 2 + GRASP_TCP_DZ_M + 0.003
 """TCP height at release: the block 3 mm above the table [m]."""
 _P_ROBOT_TO_BVH = P_BVH_TO_ROBOT.T
-_BVH_FORWARD = np.array([0.0, 0.0, 1.0])
+_BVH_UP = np.array([0.0, 1.0, 0.0])
 _STRAIGHT, _INDEX_BENT, _MIDDLE_BENT = 20.0, 170.0, 150.0
 
 
@@ -187,7 +190,7 @@ class TaskOperator:
     def frame(self, t_s: float) -> tuple[F64, F64]:
         """World pose of every bone at ``t_s`` (BVH axes), like ``SyntheticOperator.frame``."""
         p, roll = self.hand(t_s)
-        q = quat.multiply(quat.from_axis_angle(_BVH_FORWARD, roll), self._q_neutral)
+        q = quat.multiply(quat.from_axis_angle(_BVH_UP, roll), self._q_neutral)
         # Beyond the stretched arm the trunk leans towards the hand (at most trunk_lean_m).
         root = DEFAULT_ROOT_P_M.copy()
         v = p - self._shoulder
@@ -338,7 +341,7 @@ class TaskOperator:
             if float(np.linalg.norm(dp)) <= tol_m and abs(dyaw) <= p.tolerance_rad:
                 break
             dh = _P_ROBOT_TO_BVH @ dp
-            droll = -dyaw  # rolling the hand about its fingers turns the gripper about -Z
+            droll = dyaw  # turning the hand about the vertical turns the gripper about it
             _, _, _, h, _, roll = self._seg
             if (
                 self.mapping == "gulim"

@@ -4,10 +4,11 @@ How the transform is chosen: at the *first* operator sample after DMM starts (en
 in DMM mode, or a live switch to DMM), the offset that maps the operator's hand pose onto
 the robot's current commanded TCP pose is taken, in the same form as GuLiM's eqs. 3–4::
 
-    p_δ = p_r(0) − p_h(0)        q_δ = q_r(0) ⊗ q_h(0)⁻¹
+    p_δ = p_r(0) − p_h(0)        q_δ = q_h(0)⁻¹ ⊗ q_r(0)
 
-and never updated again. Afterwards ``p_r = p_h + p_δ``, ``q_r = q_δ ⊗ q_h`` (eqs. 5–6)
-whenever the arm is enabled. So DMM is GuLiM with one single engage: the comparison of the
+and never updated again. Afterwards ``p_r = p_h + p_δ``, ``q_r = q_h ⊗ q_δ`` (eqs. 5–6)
+whenever the arm is enabled: the same world-axis reading of the rotation as GuLiM
+(``mapping.gulim``), so the hand's turn about a world axis turns the gripper about it. So DMM is GuLiM with one single engage: the comparison of the
 paper (precision and time with and without re-indexing) isolates exactly that.
 
 The middle finger still acts as a deadman (``enabled``): released, the robot holds; but
@@ -55,7 +56,7 @@ def step(state: DmmArm, enabled: bool, p_hand_m: F64, q_hand_wxyz: F64) -> DmmAr
         state = replace(
             state,
             p_delta_m=state.p_target_m - p_h,
-            q_delta_wxyz=quat.multiply(state.q_target_wxyz, quat.inverse(q_h)),
+            q_delta_wxyz=quat.multiply(quat.inverse(q_h), state.q_target_wxyz),
         )
     if not enabled:
         return replace(state, engaged=False) if state.engaged else state
@@ -64,7 +65,7 @@ def step(state: DmmArm, enabled: bool, p_hand_m: F64, q_hand_wxyz: F64) -> DmmAr
     return replace(
         state,
         p_target_m=p_h + state.p_delta_m,
-        q_target_wxyz=quat.normalize(quat.multiply(state.q_delta_wxyz, q_h)),
+        q_target_wxyz=quat.normalize(quat.multiply(q_h, state.q_delta_wxyz)),
         engaged=True,
         engage_count=count,
     )

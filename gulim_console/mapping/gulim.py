@@ -1,13 +1,28 @@
 """GuLiM incremental pose mapping for one arm (section IV-C, eqs. 3–6).
 
-Read as the BRIEF decides (Algorithm 1 edge-triggered): the offset is taken when the
-clutch *engages* and held while it stays engaged::
+Algorithm 1 read edge-triggered: the offset is taken when the clutch *engages* and held
+while it stays engaged. The rotation is read in world axes::
 
-    on engage at i:   p_δ = p_r(i) − p_h(i)            (3)
-                      q_δ = q_r(i) ⊗ q_h(i)⁻¹           (4)
-    while engaged:    p_r(i+n) = p_h(i+n) + p_δ         (5)
-                      q_r(i+n) = q_δ ⊗ q_h(i+n)         (6)
+    on engage at i:   p_δ = p_r(i) − p_h(i)                 (3)
+                      q_δ = q_h(i)⁻¹ ⊗ q_r(i)                (4, world reading)
+    while engaged:    p_r(i+n) = p_h(i+n) + p_δ              (5)
+                      q_r(i+n) = q_h(i+n) ⊗ q_δ              (6, world reading)
+                               = [q_h(i+n) ⊗ q_h(i)⁻¹] ⊗ q_r(i)
     released:         p_r, q_r frozen
+
+The bracket is the hand's turn since the engage, in world (robot base) axes; it is applied
+to the gripper in the same axes. So turning the hand 20° about the world's +Z (a yaw to
+the left) turns the gripper 20° about +Z, whatever the gripper's orientation and the
+hand's: from YuMi's home pose (gripper pointing down) a yaw of the hand yaws the gripper,
+a pitch pitches it, a roll rolls it about the same world axis.
+
+The paper writes eq. 4 as ``q_δ = q_r ⊗ q_h⁻¹`` and eq. 6 as ``q_r = q_δ ⊗ q_h``, which
+applies the hand's turn in its own frame to the gripper in the gripper's frame: right only
+when F_handM happens to line up with the gripper (the two readings agree then). At YuMi's
+home pose, with the hand palm down and fingers forward, that literal reading turned a yaw
+of the hand into a sideways tilt of the gripper, a pitch into the opposite pitch and a roll
+into a yaw. In the world reading the hand frame's fixed part (F_handM's ``R_fix``) cancels:
+only how the hand turns matters, not how its frame is labelled.
 
 ``p_r(i)`` is the arm's current *commanded* pose, so engaging never moves the robot.
 Quaternions are wxyz and normalised; ``q_h⁻¹`` is the true inverse. Positions in metres,
@@ -34,7 +49,9 @@ class GulimArm:
     """Commanded TCP orientation, shape (4,)."""
     engaged: bool = False
     p_delta_m: F64 | None = None
+    """``p_δ`` of eq. 3, set at the engage [m]."""
     q_delta_wxyz: F64 | None = None
+    """``q_δ = q_h(i)⁻¹ ⊗ q_r(i)`` (eq. 4, world reading), set at the engage."""
     engage_count: int = 0
     """How many times the clutch engaged (each engage re-indexes the offset)."""
 
@@ -56,12 +73,12 @@ def step(state: GulimArm, clutch_engaged: bool, p_hand_m: F64, q_hand_wxyz: F64)
     p_h = np.asarray(p_hand_m, float)
     if not state.engaged or state.p_delta_m is None or state.q_delta_wxyz is None:
         p_delta = state.p_target_m - p_h
-        q_delta = quat.multiply(state.q_target_wxyz, quat.inverse(q_h))
+        q_delta = quat.multiply(quat.inverse(q_h), state.q_target_wxyz)
         return GulimArm(
             state.p_target_m, state.q_target_wxyz, True, p_delta, q_delta, state.engage_count + 1
         )
     p_target = p_h + state.p_delta_m
-    q_target = quat.normalize(quat.multiply(state.q_delta_wxyz, q_h))
+    q_target = quat.normalize(quat.multiply(q_h, state.q_delta_wxyz))
     return GulimArm(
         p_target, q_target, True, state.p_delta_m, state.q_delta_wxyz, state.engage_count
     )
