@@ -338,6 +338,27 @@ def build_parser() -> argparse.ArgumentParser:
     )
     dp.add_argument("--force", action="store_true", help="replace files that exist (rotation)")
 
+    ge = sub.add_parser(
+        "gestures",
+        help="what a BVH take's fingers do to the clutch and gripper, frame by frame",
+    )
+    ge.add_argument("file", type=Path, metavar="FILE.bvh")
+    ge.add_argument(
+        "--json", type=Path, default=None, metavar="OUT", help="write the summary and series"
+    )
+    ge.add_argument(
+        "--plot", type=Path, default=None, metavar="PNG", help="draw bends and gesture states"
+    )
+    ge.add_argument("--tz-ind", type=float, default=0.2, metavar="T", help="default 0.2")
+    ge.add_argument("--tz-mid", type=float, default=0.5, metavar="T", help="default 0.5")
+    ge.add_argument(
+        "--hysteresis", type=float, default=0.0, metavar="H", help="band width (default 0)"
+    )
+    ge.add_argument(
+        "--dwell-s", type=float, default=0.0, metavar="S", help="minimum dwell (default 0)"
+    )
+    ge.add_argument("--unit-m", type=float, default=None, metavar="U", help="metres per unit")
+
     el = sub.add_parser(
         "elbow", help="joint-limit margins with and without elbow follow, on a recording"
     )
@@ -630,6 +651,25 @@ def _sessions(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_gestures(ns: argparse.Namespace) -> int:
+    from gulim_console.capture import bvh
+    from gulim_console.capture import gesture_report as gr
+    from gulim_console.mapping.gestures import GestureThresholds
+
+    th = GestureThresholds(ns.tz_ind, ns.tz_mid, ns.hysteresis, ns.dwell_s)
+    gr.check_thresholds(th)  # before the file is read
+    report = gr.gesture_report(bvh.load(ns.file, unit_m=ns.unit_m), th)
+    for line in gr.summary_lines(report):
+        print(line)
+    if ns.json is not None:
+        gr.write_json(report, ns.json)
+        print(f"wrote {ns.json}")
+    if ns.plot is not None:
+        gr.write_plot(report, ns.plot)
+        print(f"wrote {ns.plot}")
+    return 0
+
+
 def _dispatch(ns: argparse.Namespace) -> int:
     if ns.command == "camera":  # MuJoCo picks its GL backend when first imported
         import os
@@ -650,6 +690,8 @@ def _dispatch(ns: argparse.Namespace) -> int:
             rt_priority=ns.rt_priority,
         )
         return run_demo(cfg)
+    if ns.command == "gestures":
+        return _cmd_gestures(ns)
     if ns.command == "elbow":
         from gulim_console.eval import elbow
 

@@ -116,6 +116,16 @@ def test_frame_signals_reject_bad_frames_with_the_reason() -> None:
     frame_signals(PN59, p, far_q)  # non-unit is fine where not asked for
 
 
+@pytest.mark.parametrize("bone", ["RightHandMiddle2", "LeftHandIndex1", "RightHand"])
+def test_a_nan_finger_or_hand_channel_is_refused_naming_the_bone(bone: str) -> None:
+    p, q = world_poses(PN59, DEFAULT_ROOT_P_M, identity_rotations(PN59))
+    q[PN59.index(bone), 1] = np.nan
+    with pytest.raises(CaptureError, match=f"bone '{bone}'"):
+        frame_signals(PN59, p, q)
+    with pytest.raises(CaptureError, match=f"bone '{bone}'"):
+        finger_indicator(PN59, q, "r" if bone.startswith("Right") else "l", "index")
+
+
 def test_a_strided_view_reads_like_a_copy() -> None:
     op = SyntheticOperator()
     p, q = op.frame(1.0)

@@ -130,6 +130,8 @@ class ArmStatus:
     """Distance to the other arm's capsules at the commanded joints [m] (-1: unknown)."""
     clearance_table_m: float = -1.0
     """Height of the arm's lowest point above the table top [m] (-1: unknown)."""
+    no_grasp: bool = False
+    """The force is set to 0 N (a stylus): the gripper stays open whatever the index does."""
 
 
 @dataclass(frozen=True)

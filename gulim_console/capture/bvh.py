@@ -540,3 +540,89 @@ def _floats(tokens: list[str], count: int, fail) -> list[float]:  # type: ignore
             raise fail(f"{t!r} is not a finite number")
         out.append(v)
     return out
+
+
+AXIS_ROTATION_CHANNELS = ("Yrotation", "Xrotation", "Zrotation")
+"""The rotation order Axis Neuron writes (``R = Ry · Rx · Rz``), used by :func:`dumps`."""
+
+
+def dumps(
+    skel: Skeleton,
+    root_p_m: F64,
+    local_q_wxyz: F64,
+    frame_time_s: float,
+    unit_m: float = 0.01,
+    end_site_m: float = 0.02,
+) -> str:
+    """A BVH text of a motion on ``skel``, in Axis Neuron's layout (what :func:`loads` reads).
+
+    The root has 6 channels (``Xposition Yposition Zposition`` then YXZ rotations), every
+    other joint 3 (YXZ); every leaf joint gets an End Site ``end_site_m`` along its own
+    offset's direction. Lengths are written in ``unit_m`` (centimetres by default, as Axis
+    exports), angles in degrees with six decimals.
+
+    Args:
+        skel: the hierarchy; its bone order must list parents before children depth first
+            (the built-in templates do).
+        root_p_m: the root's position per frame [m], shape (frames, 3).
+        local_q_wxyz: each joint's rotation relative to its parent per frame, wxyz, shape
+            (frames, n, 4).
+        frame_time_s: time between frames [s].
+
+    Raises:
+        CaptureError: on wrong shapes, non-finite values, or a bone order that is not
+            depth first.
+    """
+    n = len(skel)
+    root_p = np.asarray(root_p_m, dtype=float)
+    local_q = np.asarray(local_q_wxyz, dtype=float)
+    if root_p.ndim != 2 or root_p.shape[1] != 3 or local_q.shape != (len(root_p), n, 4):
+        raise CaptureError(
+            f"a motion needs root positions (frames, 3) and rotations (frames, {n}, 4), "
+            f"got {root_p.shape} and {local_q.shape}"
+        )
+    if not (np.isfinite(root_p).all() and np.isfinite(local_q).all()):
+        raise CaptureError("a motion to write has NaN or infinite values")
+    if not frame_time_s > 0.0:
+        raise CaptureError(f"frame time must be > 0 s, got {frame_time_s}")
+    children: list[list[int]] = [[] for _ in range(n)]
+    for i, parent in enumerate(skel.parents):
+        if i > 0:
+            children[parent].append(i)
+    lines = ["HIERARCHY"]
+    order: list[int] = []
+
+    def fmt(v: F64) -> str:
+        return " ".join(f"{x:.6f}" for x in v)
+
+    stack: list[tuple[int, int, bool]] = [(0, 0, False)]
+    while stack:  # depth first, without recursion
+        i, depth, closing = stack.pop()
+        pad = "  " * depth
+        if closing:
+            if not children[i]:
+                off = skel.offsets_m[i]
+                norm = float(np.linalg.norm(off))
+                tip = off / norm * end_site_m if norm > 0.0 else np.array([0.0, end_site_m, 0.0])
+                lines += [f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {fmt(tip / unit_m)}"]
+                lines.append(f"{pad}  }}")
+            lines.append(pad + "}")
+            continue
+        order.append(i)
+        offset = root_p[0] if i == 0 else skel.offsets_m[i]
+        lines += [f"{pad}{'ROOT' if i == 0 else 'JOINT'} {skel.names[i]}", pad + "{"]
+        lines.append(f"{pad}  OFFSET {fmt(np.asarray(offset) / unit_m)}")
+        rot = " ".join(AXIS_ROTATION_CHANNELS)
+        channels = f"6 Xposition Yposition Zposition {rot}" if i == 0 else f"3 {rot}"
+        lines.append(f"{pad}  CHANNELS {channels}")
+        stack.append((i, depth, True))
+        for c in reversed(children[i]):
+            stack.append((c, depth + 1, False))
+    if order != list(range(n)):
+        raise CaptureError("the skeleton's bone order is not depth first; BVH needs it")
+    euler = quat_to_euler(local_q, (1, 0, 2))  # (frames, n, 3) in YXZ
+    lines += ["MOTION", f"Frames: {len(root_p)}", f"Frame Time: {frame_time_s:.6f}"]
+    for k in range(len(root_p)):
+        row = np.concatenate([root_p[k] / unit_m, euler[k].reshape(-1)])
+        lines.append(fmt(row))
+    return "\n".join(lines) + "\n"

@@ -41,6 +41,9 @@ _ERRORS = {
     _Q_ZERO: "bone orientations contain a zero quaternion",
     _Q_NOT_UNIT: "frame has non-unit quaternions (|q| more than 1e-3 from 1)",
 }
+_BONE_SHIFT = 8
+_CODE_MASK = (1 << _BONE_SHIFT) - 1
+"""The kernel's status: the error code, and the offending bone's index shifted up."""
 _UNIT_TOL_SQ = 2e-3
 """``| |q|² − 1 |`` allowed with ``unit=True``: |q| within 1e-3 of 1."""
 
@@ -88,6 +91,10 @@ def frame_signals(
     n = len(skel)
     p = np.ascontiguousarray(p_world, dtype=float)
     q = np.ascontiguousarray(q_world, dtype=float)
+    if not p.flags.writeable:  # the kernel's signature takes writable arrays
+        p = p.copy()
+    if not q.flags.writeable:
+        q = q.copy()
     if q.shape != (n, 4):
         raise CaptureError(f"orientations must have shape ({n}, 4), got {q.shape}")
     if p.shape != (n, 3):
@@ -96,7 +103,8 @@ def frame_signals(
     bones, chains = _bones(skel)
     status = _signals(p, q, bones, chains, _CONST, arm_angle, unit, out)
     if status != _OK:
-        raise CaptureError(_ERRORS[status])
+        bone = skel.names[status >> _BONE_SHIFT]
+        raise CaptureError(f"bone {bone!r}: {_ERRORS[status & _CODE_MASK]}")
     return {
         s: HandSignals(
             float(row[0]),
@@ -129,7 +137,11 @@ def _bones(skel: Skeleton) -> tuple[np.ndarray, np.ndarray]:
             chain = finger_joint_chain(skel, side, finger)  # type: ignore[arg-type]
             chains[k, f, : len(chain)] = chain
         rows.append(
-            [index[hand_bone(side)], index.get(f"{prefix}Arm", -1), index.get(f"{prefix}ForeArm", -1)]
+            [
+                index[hand_bone(side)],
+                index.get(f"{prefix}Arm", -1),
+                index.get(f"{prefix}ForeArm", -1),
+            ]
         )
     out = np.array(rows, dtype=np.int64)
     out.flags.writeable = False
@@ -200,13 +212,13 @@ def _signals(
         w, x, y, z = q[i, 0], q[i, 1], q[i, 2], q[i, 3]
         nq = w * w + x * x + y * y + z * z
         if not math.isfinite(nq):
-            return _Q_NOT_FINITE
+            return _Q_NOT_FINITE | (i << _BONE_SHIFT)
         if not (math.isfinite(p[i, 0]) and math.isfinite(p[i, 1]) and math.isfinite(p[i, 2])):
-            return _P_NOT_FINITE
+            return _P_NOT_FINITE | (i << _BONE_SHIFT)
         if math.sqrt(nq) < 1e-9:
-            return _Q_ZERO
+            return _Q_ZERO | (i << _BONE_SHIFT)
         if unit and not abs(nq - 1.0) < _UNIT_TOL_SQ:
-            return _Q_NOT_UNIT
+            return _Q_NOT_UNIT | (i << _BONE_SHIFT)
     for k in range(2):
         h = bones[k, 0]
         hw, hx, hy, hz = q[h, 0], q[h, 1], q[h, 2], q[h, 3]

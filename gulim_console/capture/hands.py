@@ -64,6 +64,8 @@ kept right-handed, so its ``y_M`` points from the thumb towards the little finge
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from gulim_console.capture.skeleton import Finger, Side, Skeleton, fingertip_bone, hand_bone
@@ -134,7 +136,9 @@ def finger_joint_chain(skel: Skeleton, side: Side, finger: Finger) -> tuple[int,
     while chain[-1] != i_hand:
         parent = skel.parents[chain[-1]]
         if parent < 0 or len(chain) > MAX_CHAIN:
-            raise CaptureError(f"bone {tip!r} does not hang from {hand!r} within {MAX_CHAIN} joints")
+            raise CaptureError(
+                f"bone {tip!r} does not hang from {hand!r} within {MAX_CHAIN} joints"
+            )
         chain.append(parent)
     return tuple(reversed(chain))
 
@@ -176,7 +180,7 @@ def finger_bend_rad(skel: Skeleton, q_world: F64, side: Side, finger: Finger) ->
     chain = finger_joint_chain(skel, side, finger)
     axis = CURL_AXIS[side]
     total = 0.0
-    for parent, child in zip(chain[:-1], chain[1:], strict=True):
+    for parent, child in itertools.pairwise(chain):
         rel = quat.canonical(quat.normalize(quat.multiply(quat.inverse(q[parent]), q[child])))
         total += 2.0 * float(np.arctan2(rel[1:] @ axis, rel[0]))
     return total
@@ -233,8 +237,10 @@ def _checked_p(skel: Skeleton, p_world: F64) -> F64:
     p = np.asarray(p_world, dtype=float)
     if p.shape != (len(skel), 3):
         raise CaptureError(f"positions must have shape ({len(skel)}, 3), got {p.shape}")
-    if not np.isfinite(p).all():
-        raise CaptureError("bone positions contain NaN or infinite values")
+    bad = ~np.isfinite(p).all(axis=-1)
+    if bad.any():
+        name = skel.names[int(np.argmax(bad))]
+        raise CaptureError(f"bone {name!r}: bone positions contain NaN or infinite values")
     return p
 
 
@@ -242,8 +248,12 @@ def _checked_q(skel: Skeleton, q_world: F64) -> F64:
     q = np.asarray(q_world, dtype=float)
     if q.shape != (len(skel), 4):
         raise CaptureError(f"orientations must have shape ({len(skel)}, 4), got {q.shape}")
-    if not np.all(np.isfinite(q)):
-        raise CaptureError("bone orientations contain NaN or infinite values")
-    if np.any(np.linalg.norm(q, axis=-1) < 1e-9):
-        raise CaptureError("bone orientations contain a zero quaternion")
+    bad = ~np.isfinite(q).all(axis=-1)
+    if bad.any():
+        name = skel.names[int(np.argmax(bad))]
+        raise CaptureError(f"bone {name!r}: bone orientations contain NaN or infinite values")
+    zero = np.linalg.norm(q, axis=-1) < 1e-9
+    if zero.any():
+        name = skel.names[int(np.argmax(zero))]
+        raise CaptureError(f"bone {name!r}: bone orientations contain a zero quaternion")
     return q

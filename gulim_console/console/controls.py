@@ -128,6 +128,11 @@ class OperatorControls:
                 "Re-arm", color="green", disabled=not estop_engaged, hint="explicitly resume"
             )
             with gui.add_folder("Gesture thresholds"):
+                gui.add_markdown(
+                    "Tune these on the clinician's own take first: "
+                    "`gulim gestures TAKE.bvh --plot bends.png` shows each finger's bend "
+                    "and when the clutch and gripper would switch."
+                )
                 self.tz_ind = gui.add_slider(
                     "Tz_ind (grip)", min=-1.0, max=1.0, step=0.01, initial_value=profile.tz_ind
                 )

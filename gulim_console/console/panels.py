@@ -148,11 +148,16 @@ def arm_html(
             clutch = f'<div style="{_BIG};color:{GREY}">Clutch: released</div>'
             held = "arm holds its pose"
         clutch_sub = f'<div style="{_SMALL}">{held} · re-indexed {status.reindex_count}×</div>'
-        gripper_word = (
-            f'<div style="{_BIG};color:{BLUE}">Gripper: CLOSED</div>'
-            if status.gripper_closed
-            else f'<div style="{_BIG};color:{GREY}">Gripper: open</div>'
-        )
+        if status.no_grasp:
+            gripper_word = (
+                f'<div style="{_BIG};color:{GREY}">Gripper: open (no grasp)</div>'
+                f'<div style="{_SMALL}">0 N, stylus: stays open whatever the index does</div>'
+            )
+        elif status.gripper_closed:
+            gripper_word = f'<div style="{_BIG};color:{BLUE}">Gripper: CLOSED</div>'
+        else:
+            gripper_word = f'<div style="{_BIG};color:{GREY}">Gripper: open</div>'
+
         t_ind = f"{tz_ind:.2f}" if tz_ind is not None else "—"
         t_mid = f"{tz_mid:.2f}" if tz_mid is not None else "—"
         gestures = (

@@ -8,8 +8,9 @@ the robot's current commanded TCP pose is taken, in the same form as GuLiM's eqs
 
 and never updated again. Afterwards ``p_r = p_h + p_δ``, ``q_r = q_h ⊗ q_δ`` (eqs. 5–6)
 whenever the arm is enabled: the same world-axis reading of the rotation as GuLiM
-(``mapping.gulim``), so the hand's turn about a world axis turns the gripper about it. So DMM is GuLiM with one single engage: the comparison of the
-paper (precision and time with and without re-indexing) isolates exactly that.
+(``mapping.gulim``), so the hand's turn about a world axis turns the gripper about it.
+So DMM is GuLiM with one single engage: the comparison of the paper (precision and time
+with and without re-indexing) isolates exactly that.
 
 The middle finger still acts as a deadman (``enabled``): released, the robot holds; but
 re-engaging does *not* re-index, the target jumps back to where the fixed transform puts

@@ -550,6 +550,16 @@ def _force(f: float) -> float:
     return float(min(max(f, 0.0), 20.0)) if np.isfinite(f) else 20.0
 
 
+NO_GRASP_FORCE_N = 0.05
+"""At or below this force [N] the gripper holds a tool that needs no grasp (the paper's
+stylus): it stays open whatever the index finger does."""
+
+
+def gripper_closes(arm: teleop.ArmTeleop, force_n: float) -> bool:
+    """The gripper is told to close: the index finger is bent and the force allows a grasp."""
+    return arm.gestures.gripper_closed and force_n > NO_GRASP_FORCE_N
+
+
 def arm_target(arm: teleop.ArmTeleop, force_n: float) -> messages.ArmTarget:
     """The bus form of one arm's target after a step."""
     q = arm.q_cmd_rad
@@ -558,7 +568,7 @@ def arm_target(arm: teleop.ArmTeleop, force_n: float) -> messages.ArmTarget:
     return messages.ArmTarget(
         q_rad=tuple(q.tolist()),
         enabled=arm.mapping.engaged,
-        gripper_closed=arm.gestures.gripper_closed,
+        gripper_closed=gripper_closes(arm, force_n),
         gripper_force_n=force_n,
     )
 
@@ -568,7 +578,7 @@ def _status(arm: teleop.ArmTeleop, t_s: float, force_n: float) -> messages.ArmSt
     nan3 = (float("nan"),) * 3
     return messages.ArmStatus(
         clutch_engaged=arm.mapping.engaged,
-        gripper_closed=arm.gestures.gripper_closed,
+        gripper_closed=gripper_closes(arm, force_n),
         z_ind=hand.z_ind if hand else float("nan"),
         z_mid=hand.z_mid if hand else float("nan"),
         reindex_count=arm.mapping.engage_count,
@@ -587,6 +597,7 @@ def _status(arm: teleop.ArmTeleop, t_s: float, force_n: float) -> messages.ArmSt
         dropped_inputs=arm.dropped_inputs,
         clearance_arm_m=_metres(arm.clearance.arms_m if arm.clearance else None),
         clearance_table_m=_metres(arm.clearance.table_m if arm.clearance else None),
+        no_grasp=force_n <= NO_GRASP_FORCE_N,
     )
 
 

@@ -1,0 +1,299 @@
+"""Natural motions of a person, through the real stages, judged by what the robot did.
+
+Scripted Perception Neuron motions in human joint angles (``capture.human_motion``: shoulder,
+elbow, forearm, wrist and finger joints within their AAOS ranges, from the paper's working
+posture) are written as BVH files and played by ``gulim capture bvh`` into ``gulim engine
+--unattended`` and ``gulim bridge sim`` (MuJoCo), each its own process on a Zenoh router,
+the way a person starts them. Both hands do each motion at once. The assertions are in
+world terms on the simulated robot's measured TCP and gripper: it moved forward, it turned
+left about the vertical, the gripper closed and stayed closed while the fist tightened.
+
+The BVH files stay in the test's temporary folder; ``python -c "from
+gulim_console.capture import human_motion; human_motion.write_all('motions')"`` writes each
+motion of each hand for replay in the console (``gulim capture bvh motions/right_lift.bvh``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gulim_console.bus import keys, messages
+from gulim_console.capture import hands
+from gulim_console.capture import human_motion as hm
+from gulim_console.capture.skeleton import PN59
+from gulim_console.math import quat
+from tests.buslib import Recorder, connect, free_port
+from tests.stagelib import spawn_stage, stop_stages
+
+pytestmark = pytest.mark.e2e
+
+MOTIONS = [
+    "reach_forward",
+    "lift",
+    "yaw_left",
+    "pitch_down",
+    "roll_thumb_up",
+    "tight_fist_clutch",
+    "clench_index",
+    "reindex",
+]
+SIDES = ("r", "l")
+OPEN_M = 0.040
+"""A gripper wider than this is open (fully open: 50 mm)."""
+CLOSED_M = 0.010
+"""... narrower than this, closed (nothing between the fingers)."""
+
+
+@dataclass
+class Played:
+    """One playback: the motion, the frames' arrival times and the robot states."""
+
+    motion: hm.HumanMotion
+    frame_arrival_s: dict[int, float]
+    states: list[tuple[float, messages.RobotState]]
+    statuses: list[tuple[float, messages.EngineStatus]]
+
+    def state_at(self, t_motion_s: float) -> messages.RobotState:
+        """The last robot state received before the frame of motion time ``t`` arrived."""
+        k = round(t_motion_s * self.motion.rate_hz)
+        arrived = self.frame_arrival_s[k + 1]  # seq 1 is frame 0
+        before = [s for t, s in self.states if t <= arrived]
+        assert before, "no robot state before that frame"
+        return before[-1]
+
+    def held(self, label: str) -> messages.RobotState:
+        """The robot at the end of the hold of key ``label`` (it has settled there)."""
+        _, end = self.motion.labels[label]
+        return self.state_at(end - 0.05)
+
+    def states_between(self, t0_s: float, t1_s: float) -> list[messages.RobotState]:
+        k0, k1 = (round(t * self.motion.rate_hz) + 1 for t in (t0_s, t1_s))
+        a0, a1 = self.frame_arrival_s[k0], self.frame_arrival_s[k1]
+        return [s for t, s in self.states if a0 <= t <= a1]
+
+    def hand(self, side: str, t_motion_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The operator's hand pose (F_handM, robot axes) in the played file at ``t``."""
+        k = round(t_motion_s * self.motion.rate_hz)
+        p, q = _WORLD[self.motion.name]
+        return hands.hand_pose_robot(PN59, p[k], q[k], side)  # type: ignore[arg-type]
+
+
+_WORLD: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+
+@pytest.fixture(scope="module")
+def stages():
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    procs = [spawn_stage("router", "--listen", endpoint)]
+    session = connect(port)
+    procs.append(spawn_stage("bridge", "sim", "--connect", endpoint))
+    procs.append(spawn_stage("engine", "--unattended", "--connect", endpoint))
+    state = Recorder(session, keys.ROBOT_STATE, messages.RobotState)
+    state.wait_for(lambda s: True, timeout_s=60.0)
+    try:
+        yield endpoint, session
+    finally:
+        state.close()
+        stop_stages(procs)
+        session.close()
+
+
+def _play(stages, motion: hm.HumanMotion, folder: Path) -> Played:
+    endpoint, session = stages
+    path = motion.write(folder / f"{motion.name}.bvh")
+    _WORLD[motion.name] = motion.world()
+    arrivals: dict[int, float] = {}
+
+    def on_frame(sample) -> None:  # type: ignore[no-untyped-def]
+        frame = messages.decode(sample.payload.to_bytes(), messages.SkeletonFrame)
+        arrivals.setdefault(frame.seq, time.monotonic())
+
+    sub = session.declare_subscriber(keys.CAPTURE_FRAME, on_frame)
+    state = Recorder(session, keys.ROBOT_STATE, messages.RobotState)
+    status = Recorder(session, keys.ENGINE_STATUS, messages.EngineStatus)
+    capture = spawn_stage("capture", "bvh", str(path), "--connect", endpoint)
+    try:
+        n_frames = round(motion.duration_s * motion.rate_hz) + 1
+        deadline = time.monotonic() + motion.duration_s + 60.0
+        while len(arrivals) < n_frames and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert len(arrivals) >= n_frames, f"{len(arrivals)} of {n_frames} frames arrived"
+        time.sleep(0.3)
+    finally:
+        stop_stages([capture])
+        sub.undeclare()
+        state.close()
+        status.close()
+    return Played(motion, arrivals, state.snapshot(), status.snapshot())  # type: ignore[arg-type]
+
+
+@pytest.fixture(scope="module")
+def played(stages, tmp_path_factory: pytest.TempPathFactory) -> Played:
+    folder = tmp_path_factory.mktemp("motions")
+    return _play(stages, hm.both_hands(MOTIONS), folder)
+
+
+def _arm(state: messages.RobotState, side: str) -> messages.ArmState:
+    return state.right if side == "r" else state.left
+
+
+def _tcp(state: messages.RobotState, side: str) -> tuple[np.ndarray, np.ndarray]:
+    arm = _arm(state, side)
+    return np.array(arm.p_tcp_m), np.array(arm.q_tcp_wxyz)
+
+
+def _turn(q0: np.ndarray, q1: np.ndarray) -> tuple[np.ndarray, float]:
+    """Axis and angle [deg] of the world-frame turn from q0 to q1."""
+    d = quat.canonical(quat.multiply(q1, quat.inverse(q0)))
+    angle = 2.0 * np.degrees(np.arctan2(np.linalg.norm(d[1:]), d[0]))
+    return d[1:] / max(np.linalg.norm(d[1:]), 1e-12), float(angle)
+
+
+def _deg_between(a: np.ndarray, b: np.ndarray) -> float:
+    return float(
+        np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+    )
+
+
+def test_every_scripted_posture_is_within_human_joint_ranges() -> None:
+    for side in SIDES:
+        for motion in hm.motions(side).values():  # type: ignore[arg-type]
+            motion.check_ranges()  # raises naming the joint
+    with pytest.raises(Exception, match="elbow=170"):
+        hm.scripted("bad", [hm.Key(hm.ArmAngles(elbow=170.0))], "beyond the elbow's range")
+
+
+def test_the_working_posture_has_the_palm_down_and_the_fingers_forward() -> None:
+    p, q = hm.HumanMotion("w", (hm.Key(hm.WORKING_POSTURE),)).world()
+    for side in SIDES:
+        _, q_m = hands.hand_pose_robot(PN59, p[0], q[0], side)  # type: ignore[arg-type]
+        R = quat.to_matrix(q_m)
+        assert R[:, 2] @ [1, 0, 0] > 0.97  # fingers forward
+        assert R[:, 0] @ [0, 0, -1] > 0.97  # palm down
+
+
+def _moved(played: Played, name: str, side: str) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """TCP and hand displacement [m] and turn (axis of the TCP's, angle ratio, axis error)."""
+    a, b = f"{name}.engaged", f"{name}.moved"
+    p0, q0 = _tcp(played.held(a), side)
+    p1, q1 = _tcp(played.held(b), side)
+    h0p, h0q = played.hand(side, played.motion.labels[a][1] - 0.05)
+    h1p, h1q = played.hand(side, played.motion.labels[b][1] - 0.05)
+    return p1 - p0, h1p - h0p, *_turn_ratio_error(q0, q1, h0q, h1q)
+
+
+def _turn_ratio_error(q0, q1, h0, h1) -> tuple[float, float]:
+    axis_r, angle_r = _turn(q0, q1)
+    axis_h, angle_h = _turn(h0, h1)
+    return angle_r / angle_h, _deg_between(axis_r, axis_h)
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_reaching_forward_moves_the_tcp_forward_by_as_much_as_the_hand(played, side) -> None:
+    d_tcp, d_hand, *_ = _moved(played, "reach_forward", side)
+    assert d_tcp[0] > 0.06, d_tcp
+    np.testing.assert_allclose(d_tcp, d_hand, atol=0.010)
+    back = _tcp(played.held("reach_forward.released"), side)[0]
+    start = _tcp(played.held("reach_forward.engaged"), side)[0]
+    np.testing.assert_allclose(back, start, atol=0.008)  # came back with the hand
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_lifting_the_hand_lifts_the_tcp(played, side) -> None:
+    d_tcp, d_hand, *_ = _moved(played, "lift", side)
+    assert d_tcp[2] > 0.10, d_tcp
+    np.testing.assert_allclose(d_tcp, d_hand, atol=0.010)
+
+
+@pytest.mark.parametrize(
+    ("name", "world_axis"),
+    [
+        ("yaw_left", {"r": [0, 0, 1], "l": [0, 0, 1]}),
+        ("pitch_down", {"r": [0, 1, 0], "l": [0, 1, 0]}),
+        ("roll_thumb_up", {"r": [1, 0, 0], "l": [-1, 0, 0]}),
+    ],
+)
+@pytest.mark.parametrize("side", SIDES)
+def test_turning_the_hand_turns_the_gripper_the_same_way_from_the_home_pose(
+    played, name, world_axis, side
+) -> None:
+    a, b = f"{name}.engaged", f"{name}.moved"
+    q0 = _tcp(played.held(a), side)[1]
+    q1 = _tcp(played.held(b), side)[1]
+    axis, angle = _turn(q0, q1)
+    # The turn a person means, in world terms: left about the vertical, fingers down about
+    # +Y (robot left), the thumb up about the forearm; within 25° of that world axis.
+    assert _deg_between(axis, np.array(world_axis[side], float)) < 25.0, (axis, angle)
+    assert angle > 15.0
+    h0 = played.hand(side, played.motion.labels[a][1] - 0.05)[1]
+    h1 = played.hand(side, played.motion.labels[b][1] - 0.05)[1]
+    ratio, error = _turn_ratio_error(q0, q1, h0, h1)
+    print(f"{name} {side}: axis error {error:.1f}°, angle ratio {ratio:.3f}, turn {angle:.1f}°")
+    assert 0.9 < ratio < 1.1 and error < 5.0
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_a_tight_fist_holds_the_clutch_through_a_reach(played, side) -> None:
+    d_tcp, d_hand, *_ = _moved(played, "tight_fist_clutch", side)
+    assert d_tcp[0] > 0.06, "the clutch let go while the fist was clenched"
+    np.testing.assert_allclose(d_tcp, d_hand, atol=0.010)
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_clenching_the_index_to_a_tight_fist_closes_the_gripper_and_keeps_it_closed(
+    played, side
+) -> None:
+    labels = played.motion.labels
+    assert _arm(played.held("clench_index.start"), side).gripper_width_m > OPEN_M
+    grip_end = labels["clench_index.grip"][1]
+    eased = labels["clench_index.eased"][1]
+    during = played.states_between(grip_end - 0.1, eased)
+    assert during and all(_arm(s, side).gripper_width_m < CLOSED_M for s in during)
+    assert _arm(played.held("clench_index.relaxed"), side).gripper_width_m > OPEN_M
+
+
+@pytest.mark.parametrize("side", SIDES)
+def test_a_reindex_carries_on_from_where_the_robot_was(played, side) -> None:
+    labels = played.motion.labels
+    p_start = _tcp(played.held("reindex.engaged"), side)[0]
+    p_first = _tcp(played.held("reindex.first_reach"), side)[0]
+    # Released and brought back: the robot holds where it was.
+    t0, _ = labels["reindex.released"]
+    _, t1 = labels["reindex.back_released"]
+    for s in played.states_between(t0 + 0.2, t1):
+        np.testing.assert_allclose(_tcp(s, side)[0], p_first, atol=0.005)
+    p_done = _tcp(played.held("reindex.done"), side)[0]
+    step = p_first - p_start
+    assert step[0] > 0.06
+    np.testing.assert_allclose(p_done - p_start, 2.0 * step, atol=0.015)
+
+
+def test_with_the_stylus_the_gripper_stays_open_through_a_tight_index_fist(
+    stages, tmp_path: Path
+) -> None:
+    _, session = stages
+    pub = session.declare_publisher(keys.CONFIG_TELEOP)
+    settings = messages.TeleopSettings(seq=1, gripper_force_n_right=0.0, gripper_force_n_left=0.0)
+    try:
+        for _ in range(5):
+            pub.put(messages.encode(settings))
+            time.sleep(0.05)
+        played = _play(stages, hm.both_hands(["clench_index"]), tmp_path)
+        for side in SIDES:
+            widths = [
+                _arm(s, side).gripper_width_m
+                for s in played.states_between(0.5, played.motion.duration_s - 0.1)
+            ]
+            assert widths and min(widths) > OPEN_M, side
+    finally:
+        restore = messages.TeleopSettings(seq=2)
+        for _ in range(5):
+            pub.put(messages.encode(restore))
+            time.sleep(0.05)
+        pub.undeclare()
