@@ -359,6 +359,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ge.add_argument("--unit-m", type=float, default=None, metavar="U", help="metres per unit")
 
+    mo = sub.add_parser(
+        "motions", help="write the scripted natural motions (both hands) as BVH files"
+    )
+    mo.add_argument("out", type=Path, metavar="DIR", help="folder for <side>_<motion>.bvh")
+
     el = sub.add_parser(
         "elbow", help="joint-limit margins with and without elbow follow, on a recording"
     )
@@ -692,6 +697,12 @@ def _dispatch(ns: argparse.Namespace) -> int:
         return run_demo(cfg)
     if ns.command == "gestures":
         return _cmd_gestures(ns)
+    if ns.command == "motions":
+        from gulim_console.capture import human_motion
+
+        for path in human_motion.write_all(ns.out):
+            print(path)
+        return 0
     if ns.command == "elbow":
         from gulim_console.eval import elbow
 

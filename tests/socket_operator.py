@@ -34,6 +34,8 @@ class SocketOperator:
         self.batches = 0
         """Frames (update batches) received."""
         self.heartbeats = 0
+        self.lights: list[dict[str, Any]] = []
+        """Every lighting message the tab got (lights, environment map)."""
         self.error: Exception | None = None
         """Why the reader stopped (None while it runs, or after a clean close)."""
         self._lock = threading.Lock()
@@ -103,6 +105,9 @@ class SocketOperator:
                     threading.Timer(self.answer_delay_s, self._send_quietly, (answer,)).start()
                 else:
                     self._send(answer)
+            return
+        if kind in ("EnableLightsMessage", "EnvironmentMapMessage"):
+            self.lights.append(m)
             return
         uuid = m.get("uuid")
         if not isinstance(uuid, str):

@@ -114,6 +114,15 @@ def test_a_tab_whose_page_answers_late_gets_fewer_updates_and_a_quick_one_keeps_
         # The slow page is told why the e-stop waits for it, and where the light view is.
         assert "Open the light view" in slow.html() and "?fixedDpr=0.3" in slow.html()
         assert "light view" not in quick.html()
+        # ... and its scene is lit plainly (no shadow cascades, no environment map), the
+        # quick tab's is not touched.
+        assert {"type": "EnableLightsMessage", "enabled": True, "cast_shadow": False} in [
+            {k: m[k] for k in ("type", "enabled", "cast_shadow") if k in m} for m in slow.lights
+        ]
+        assert any(
+            m["type"] == "EnvironmentMapMessage" and m.get("hdri_data") is None for m in slow.lights
+        )
+        assert quick.lights == []
     finally:
         quick.close()
         slow.close()

@@ -8,9 +8,8 @@ the way a person starts them. Both hands do each motion at once. The assertions 
 world terms on the simulated robot's measured TCP and gripper: it moved forward, it turned
 left about the vertical, the gripper closed and stayed closed while the fist tightened.
 
-The BVH files stay in the test's temporary folder; ``python -c "from
-gulim_console.capture import human_motion; human_motion.write_all('motions')"`` writes each
-motion of each hand for replay in the console (``gulim capture bvh motions/right_lift.bvh``).
+The BVH files stay in the test's temporary folder; ``gulim motions DIR`` writes each motion
+of each hand for replay in the console (``gulim capture bvh DIR/right_lift.bvh``).
 """
 
 from __future__ import annotations
@@ -167,6 +166,17 @@ def test_every_scripted_posture_is_within_human_joint_ranges() -> None:
             motion.check_ranges()  # raises naming the joint
     with pytest.raises(Exception, match="elbow=170"):
         hm.scripted("bad", [hm.Key(hm.ArmAngles(elbow=170.0))], "beyond the elbow's range")
+
+
+def test_gulim_motions_writes_every_motion_as_a_bvh_that_plays(tmp_path: Path) -> None:
+    from gulim_console import cli
+    from gulim_console.capture import bvh
+
+    assert cli.main(["motions", str(tmp_path)]) == 0
+    files = sorted(tmp_path.glob("*.bvh"))
+    assert len(files) == 2 * len(hm.motions("r"))
+    m = bvh.load(tmp_path / "right_yaw_left.bvh")
+    assert m.skeleton.names == PN59.names and m.rate_hz == pytest.approx(100.0)
 
 
 def test_the_working_posture_has_the_palm_down_and_the_fingers_forward() -> None:

@@ -7,6 +7,12 @@ ratio from its address (``?fixedDpr=0.3``: the scene at 30 % of the CSS resoluti
 then the same click took 0.1–0.3 s. The console cannot change a page's resolution after it
 has loaded, so a tab whose page answers slowly (``pacing``'s round trip) is shown a notice
 with the link; following it reloads the page (an operator then takes control again).
+
+What the console can change without a reload it changes at once for that tab alone: viser's
+default scene casts shadows from a light with three shadow cascades (three more passes over
+the whole scene every frame) and lights it with an environment map; a slow tab gets plain
+lights, no shadows and no environment map (``plain_lighting``). Quick tabs keep both (the
+shadows under the grippers help judge their height above the table).
 """
 
 from __future__ import annotations
@@ -37,25 +43,41 @@ def notice_html(rtt_s: float, dpr: float = LIGHT_DPR) -> str:
         f'<div style="border:2px solid {AMBER};border-radius:6px;padding:4px 10px;'
         f'margin:2px 0"><b style="color:{AMBER}">This PC draws the 3D view slowly</b>'
         f'<div style="font-size:0.95em;color:{MUTED}">the page answers in '
-        f"{rtt_s * 1e3:.0f} ms, and the EMERGENCY STOP waits for it. "
+        f"{rtt_s * 1e3:.0f} ms, and the EMERGENCY STOP waits for it; shadows are off. "
         f'<a href="{url}">Open the light view</a> (3D at {dpr * 100:.0f} % resolution; '
         "an operator takes control again after it loads).</div></div>"
     )
 
 
+def plain_lighting(client: viser.ClientHandle) -> None:
+    """Draw ``client``'s scene with the default lights only: no shadows, no environment map."""
+    client.scene.configure_default_lights(enabled=True, cast_shadow=False)
+    client.scene.configure_environment_map(hdri=None)
+
+
 class SlowTabNotice:
-    """One tab's notice: shown while its page is slow, hidden once it is quick again."""
+    """One tab's notice: shown while its page is slow, hidden once it is quick again.
+
+    The first time the tab is slow its lighting is made plain (``plain_lighting``) for
+    good: switching back and forth would redraw the scene's materials each time.
+    """
 
     def __init__(self, client: viser.ClientHandle, order: float, dpr: float = LIGHT_DPR):
+        self._client = client
         self._dpr = dpr
         self._handle = client.gui.add_html("", order=order, visible=False)
         self.shown = False
+        self.plain = False
+        """The tab's lighting was made plain."""
 
     def update(self, rtt_s: float | None) -> None:
         """Follow the tab's round-trip estimate [s] (None: not measured yet)."""
         if rtt_s is None:
             return
         if rtt_s > SLOW_RTT_S:
+            if not self.plain:
+                plain_lighting(self._client)
+                self.plain = True
             content = notice_html(rtt_s, self._dpr)
             # The figure moves by milliseconds every probe: redraw only on 50 ms steps.
             if not self.shown or abs(rtt_s * 1e3 - self._shown_ms) >= 50:
