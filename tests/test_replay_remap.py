@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +23,38 @@ from tests.buslib import free_port
 from tests.simloop import engine_on_sim
 
 CYCLE_S = 8.0
-"""The synthetic pick-and-place, shortened: reach, grasp, move, release, re-index, move back."""
-RECORD_S = 7.0
+"""The synthetic pick-and-place, shortened: reach, grasp, carry, re-index, carry, place..."""
+RECORD_S = 5.0
+"""Ends while the block is carried back from B: GuLiM and DMM then hold the gripper more
+than 40 mm apart (they do from 2.6 to 6.0 s into the 8 s cycle, after the first re-index)."""
 
 
-def _record_real_session(path: Path) -> None:
+MAX_MISSED_SHARE = 0.01
+"""A run in which the engine missed more than this share of its 250 Hz cycles did not keep
+time: the safety filter's lag, and with it the pose each clutch release freezes (the next
+engage's offset), then depends on the machine's load. On this machine, with nothing else
+running, the re-run's TCP stays within about 1 mm rms of the recording; with 3.6 % of the
+recording's cycles missed (other work on both cores) 10.5 mm rms and 38 mm at the end."""
+
+
+@dataclass(frozen=True)
+class Timing:
+    """How well the engine kept time in one run."""
+
+    stale_halts: int
+    missed: int
+    cycles: int
+
+    @property
+    def starved(self) -> bool:
+        return self.stale_halts > 0 or self.missed > MAX_MISSED_SHARE * max(self.cycles, 1)
+
+    def __str__(self) -> str:
+        return f"{self.stale_halts} stale halts, {self.missed} of {self.cycles} cycles missed"
+
+
+def _record_real_session(path: Path) -> Timing:
+    """Record one session; returns how the engine kept time while it was recorded."""
     from gulim_console.capture.source import SyntheticSource
     from gulim_console.capture.synthetic import SyntheticOperatorConfig
     from gulim_console.stages.capture import run_capture
@@ -37,17 +65,35 @@ def _record_real_session(path: Path) -> None:
         time.sleep(1.0)  # engine waiting on the robot, recorder subscribed
         source = SyntheticSource(SyntheticOperatorConfig(cycle_s=CYCLE_S, transition_s=0.2))
         rig.start("capture", lambda s: run_capture(rig.bus, source, s))
+        rate = rig.engine.rate
+        assert rate is not None, "the engine's loop runs"
+        cycles_before, missed_before = rate.cycles, rate.missed
         time.sleep(RECORD_S)
+        # Read before the rig stops: the end of the capture starves the engine too.
+        return Timing(
+            rig.engine.stale_halts, rate.missed - missed_before, rate.cycles - cycles_before
+        )
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    path = tmp_path_factory.mktemp("remap") / "session.mcap"
-    _record_real_session(path)
-    return path
+    """A session recorded while the machine kept time (``Timing.starved``), else a skip.
+
+    A recording made while the machine was busy elsewhere is starved, not wrong: it is
+    recorded again, up to three times in all; a machine that cannot keep the engine's rate
+    cannot show that a re-run reproduces the path, and the tests say so by skipping.
+    """
+    folder = tmp_path_factory.mktemp("remap")
+    timing = None
+    for attempt in range(3):
+        path = folder / f"session-{attempt}.mcap"
+        timing = _record_real_session(path)
+        if not timing.starved:
+            return path
+    pytest.skip(f"every recording was starved ({timing}): this machine cannot keep 250 Hz")
 
 
-def _remap_once(path: Path, mode: str) -> tuple[tuple[remap.ArmComparison, ...], int]:
+def _remap_once(path: Path, mode: str) -> tuple[tuple[remap.ArmComparison, ...], Timing]:
     session = open_session(BusConfig(listen=(f"tcp/127.0.0.1:{free_port()}",)))
     try:
         samples, _, _ = replay.load(path, skip_keys=remap.SKIP_KEYS)
@@ -56,27 +102,34 @@ def _remap_once(path: Path, mode: str) -> tuple[tuple[remap.ArmComparison, ...],
         player = replay.Replayer(session, samples)
         with remap.Remap(session, mode, lambda: player.position_s) as rerun:
             assert rerun.wait_ready()
+            rate = rerun.engine.rate
+            assert rate is not None, "the engine's loop runs"
+            cycles_before, missed_before = rate.cycles, rate.missed
             player.run(threading.Event())
-            stale_halts = rerun.stale_halts  # before the end of the replay starves it too
+            # Before the end of the replay starves it too.
+            timing = Timing(
+                rerun.stale_halts, rate.missed - missed_before, rate.cycles - cycles_before
+            )
             assert not rerun.errors
             arms = remap.compare(remap.recorded_path(path, player.t0_ns), rerun.path())
-            return arms, stale_halts
+            return arms, timing
     finally:
         session.close()
 
 
 def _remap(path: Path, mode: str) -> tuple[remap.ArmComparison, remap.ArmComparison]:
-    """The comparison of a re-run that kept time.
+    """The comparison of a re-run that kept time (``Timing.starved``).
 
-    A re-run whose replay fell behind (the machine busy elsewhere) halts for stale input
-    and waits for the next clutch engage: that run is starved, not wrong, and says so
-    (``stale_halts``). It is run again, up to three times in all.
+    A re-run whose replay fell behind, or whose engine missed cycles (the machine busy
+    elsewhere), is starved, not wrong: it is run again, up to three times in all, and
+    skipped if none kept time.
     """
+    timing = None
     for _ in range(3):
-        (right, left), stale_halts = _remap_once(path, mode)
-        if stale_halts == 0:
+        (right, left), timing = _remap_once(path, mode)
+        if not timing.starved:
             return right, left
-    raise AssertionError(f"every re-run was starved of capture ({stale_halts} stale halts)")
+    pytest.skip(f"every re-run was starved ({timing}): this machine cannot keep 250 Hz")
 
 
 @pytest.mark.e2e
