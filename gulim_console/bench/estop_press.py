@@ -93,12 +93,19 @@ def measure(page: Any, session: zenoh.Session, presses: int, seed: int = 0) -> d
                 page.mouse.click(x, y)
             else:
                 page.keyboard.press("Escape")
-            lat[method].append(1e3 * (watch.first_after(t0, True, 60.0) - t0))
-            # Re-arm as the operator would, once the page offers it (the robot side says
-            # it is in e-stop), then wait for the re-arm on the bus.
-            t1 = time.monotonic()
-            rearm.click(timeout=60_000)
-            watch.first_after(t1, False, 60.0)
+            try:
+                lat[method].append(1e3 * (watch.first_after(t0, True, 60.0) - t0))
+                # Re-arm as the operator would, once the page offers it (the robot side
+                # says it is in e-stop), then wait for the re-arm on the bus.
+                t1 = time.monotonic()
+                rearm.click(timeout=60_000)
+                watch.first_after(t1, False, 60.0)
+            except Exception as exc:
+                shot = "/tmp/gulim-estop-press-failed.png"
+                page.screenshot(path=shot)
+                raise GulimError(
+                    f"e-stop press {i + 1} of {presses} ({method}): {exc}; the page is in {shot}"
+                ) from exc
     finally:
         watch.close()
     both = lat["click"] + lat["key"]
