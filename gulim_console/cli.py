@@ -13,6 +13,7 @@ from pathlib import Path
 
 from gulim_console.bus.session import DEFAULT_DEMO_ENDPOINT, BusConfig
 from gulim_console.errors import GulimError
+from gulim_console.mapping.modes import MODES as MAPPING_MODES
 
 
 class _Parser(argparse.ArgumentParser):
@@ -308,7 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--start", type=float, default=0.0, metavar="S", help="start at S seconds")
     rp.add_argument(
         "--remap",
-        choices=("gulim", "dmm"),
+        choices=tuple(MAPPING_MODES),
         help="re-run the engine (this mapping) and a MuJoCo bridge on the recorded capture",
     )
     _bus_args(rp)

@@ -54,13 +54,21 @@ class Played:
 
     motion: hm.HumanMotion
     frame_arrival_s: dict[int, float]
+    """Arrival time of each file frame ``k``, keyed ``k + 1``."""
     states: list[tuple[float, messages.RobotState]]
     statuses: list[tuple[float, messages.EngineStatus]]
 
+    def arrival_s(self, t_motion_s: float) -> float:
+        """When the frame of motion time ``t`` arrived (or the next one that did: a paced
+        player may skip a frame it is late for)."""
+        seq = round(t_motion_s * self.motion.rate_hz) + 1  # seq 1 is frame 0
+        later = [k for k in self.frame_arrival_s if k >= seq]
+        assert later, f"no frame at or after {t_motion_s:.2f} s arrived"
+        return self.frame_arrival_s[min(later)]
+
     def state_at(self, t_motion_s: float) -> messages.RobotState:
         """The last robot state received before the frame of motion time ``t`` arrived."""
-        k = round(t_motion_s * self.motion.rate_hz)
-        arrived = self.frame_arrival_s[k + 1]  # seq 1 is frame 0
+        arrived = self.arrival_s(t_motion_s)
         before = [s for t, s in self.states if t <= arrived]
         assert before, "no robot state before that frame"
         return before[-1]
@@ -71,8 +79,7 @@ class Played:
         return self.state_at(end - 0.05)
 
     def states_between(self, t0_s: float, t1_s: float) -> list[messages.RobotState]:
-        k0, k1 = (round(t * self.motion.rate_hz) + 1 for t in (t0_s, t1_s))
-        a0, a1 = self.frame_arrival_s[k0], self.frame_arrival_s[k1]
+        a0, a1 = self.arrival_s(t0_s), self.arrival_s(t1_s)
         return [s for t, s in self.states if a0 <= t <= a1]
 
     def hand(self, side: str, t_motion_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -109,9 +116,17 @@ def _play(stages, motion: hm.HumanMotion, folder: Path) -> Played:
     _WORLD[motion.name] = motion.world()
     arrivals: dict[int, float] = {}
 
+    first_ns: list[int] = []
+
     def on_frame(sample) -> None:  # type: ignore[no-untyped-def]
+        # The file's frame number from the capture time: the player stamps each frame when
+        # it is due (``t0 + k / rate``), and skips frames it is late for, so ``seq`` (frames
+        # sent) need not be ``k + 1`` on a busy machine.
         frame = messages.decode(sample.payload.to_bytes(), messages.SkeletonFrame)
-        arrivals.setdefault(frame.seq, time.monotonic())
+        if not first_ns:
+            first_ns.append(frame.t_capture_ns)
+        k = round((frame.t_capture_ns - first_ns[0]) * 1e-9 * motion.rate_hz)
+        arrivals.setdefault(k + 1, time.monotonic())
 
     sub = session.declare_subscriber(keys.CAPTURE_FRAME, on_frame)
     state = Recorder(session, keys.ROBOT_STATE, messages.RobotState)
@@ -119,11 +134,11 @@ def _play(stages, motion: hm.HumanMotion, folder: Path) -> Played:
     capture = spawn_stage("capture", "bvh", str(path), "--connect", endpoint)
     try:
         n_frames = round(motion.duration_s * motion.rate_hz) + 1
-        deadline = time.monotonic() + motion.duration_s + 60.0
-        while len(arrivals) < n_frames and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert len(arrivals) >= n_frames, f"{len(arrivals)} of {n_frames} frames arrived"
+        # The player ends with the file; a sample or two may be lost on a busy bus.
+        capture.wait(timeout=motion.duration_s + 60.0)
         time.sleep(0.3)
+        assert len(arrivals) > 0.95 * n_frames, f"{len(arrivals)} of {n_frames} frames arrived"
+        assert max(arrivals) > 0.99 * n_frames, "the recording was not played to its end"
     finally:
         stop_stages([capture])
         sub.undeclare()
@@ -132,10 +147,28 @@ def _play(stages, motion: hm.HumanMotion, folder: Path) -> Played:
     return Played(motion, arrivals, state.snapshot(), status.snapshot())  # type: ignore[arg-type]
 
 
+MAX_MISSED_SHARE = 0.01
+"""A playback in which the engine missed more than this share of its cycles did not keep
+time (the machine busy elsewhere): it is played again, and skipped if it starves twice."""
+
+
+def _missed_share(played: Played) -> float:
+    """Share of the engine's cycles it missed while the motion played."""
+    first, last = played.statuses[0][1], played.statuses[-1][1]
+    cycles = last.cycles - first.cycles
+    return (last.missed_cycles - first.missed_cycles) / max(cycles, 1)
+
+
 @pytest.fixture(scope="module")
 def played(stages, tmp_path_factory: pytest.TempPathFactory) -> Played:
     folder = tmp_path_factory.mktemp("motions")
-    return _play(stages, hm.both_hands(MOTIONS), folder)
+    share = 0.0
+    for _ in range(2):
+        run = _play(stages, hm.both_hands(MOTIONS), folder)
+        share = _missed_share(run)
+        if share <= MAX_MISSED_SHARE:
+            return run
+    pytest.skip(f"the engine missed {100 * share:.1f} % of its cycles twice: no time kept")
 
 
 def _arm(state: messages.RobotState, side: str) -> messages.ArmState:

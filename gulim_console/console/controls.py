@@ -25,6 +25,7 @@ from gulim_console.console.profile import (
     preset_for,
 )
 from gulim_console.console.replay_panel import ReplayControls
+from gulim_console.mapping import modes
 
 ORDER_ROLE = 2.0
 ORDER_CONTROLS = 3.0
@@ -33,7 +34,7 @@ ORDER_REPLAY = 2.5
 ESTOP_HOTKEY: Final = "escape"
 """The operator's keyboard e-stop (viser command hotkey)."""
 
-_MODE_LABELS = {"gulim": "GuLiM (incremental, re-indexing)", "dmm": "DMM (direct mapping)"}
+_MODE_LABELS = {name: mode.label for name, mode in modes.MODES.items()}
 _MODE_FROM_LABEL = {v: k for k, v in _MODE_LABELS.items()}
 
 

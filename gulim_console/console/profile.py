@@ -14,9 +14,11 @@ import re
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
+from gulim_console.mapping import modes
+
 log = logging.getLogger(__name__)
 
-MODES = ("gulim", "dmm")
+MODES = tuple(modes.MODES)
 FORCE_MAX_N = 20.0
 """SmartGripper force range is 0–20 N."""
 
@@ -65,7 +67,7 @@ class OperatorProfile:
             dwell_s=clip(self.dwell_s, 0.0, 1.0),
             gripper_force_n_right=clip(self.gripper_force_n_right, 0.0, FORCE_MAX_N),
             gripper_force_n_left=clip(self.gripper_force_n_left, 0.0, FORCE_MAX_N),
-            mode=self.mode if self.mode in MODES else "gulim",
+            mode=self.mode if self.mode in MODES else modes.DEFAULT_MODE,
         )
 
 

@@ -1,9 +1,10 @@
 """One arm's teleoperation step, pure: the operator's hand in, a safe joint target out.
 
-Composes ``mapping.gestures`` (clutch and gripper), ``mapping.gulim`` or ``mapping.dmm``
-(pose mapping), ``kinematics.ik`` (joint angles) and ``safety.filter`` (limits). State in,
-state out; ``t_s`` and ``dt_s`` are passed in, never read from a clock (an optional
-``clock`` only *measures* the stages for the status).
+Composes ``mapping.gestures`` (clutch and gripper), a mapping mode from ``mapping.modes``
+(pose mapping: GuLiM or DMM, through the modes' one interface), ``kinematics.ik`` (joint
+angles) and ``safety.filter`` (limits). State in, state out; ``t_s`` and ``dt_s`` are
+passed in, never read from a clock (an optional ``clock`` only *measures* the stages for
+the status).
 
 Halts and how motion resumes (the state machine)
 ------------------------------------------------
@@ -28,9 +29,9 @@ it only refuses motion towards the obstacle, and a goal away from it is followed
 While the arm is held short, the mapped target may lie past the obstacle: the hand has to
 come back that far, or the operator re-indexes (release, engage) and backs out from there.
 
-Mode switch (``cfg.mode``, "gulim" or "dmm"): applied per arm only while that arm's clutch
-is released, so a switch never moves an engaged arm; DMM takes its fixed transform at the
-first sample after the switch.
+Mode switch (``cfg.mode``, a name in ``mapping.modes.MODES``): applied per arm only while
+that arm's clutch is released, so a switch never moves an engaged arm; DMM takes its fixed
+transform at the first sample after the switch.
 
 Rate: IK runs on each new operator sample; between samples the joint goal is linearly
 interpolated from the previous goal over the measured capture period, then held (never
@@ -46,15 +47,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gulim_console.kinematics.ik import ArmIK
-from gulim_console.mapping import dmm, gestures, gulim
+from gulim_console.mapping import gestures, modes
+from gulim_console.mapping.state import ArmMapping
 from gulim_console.math import se3
 from gulim_console.math.quat import F64
 from gulim_console.safety import collision
 from gulim_console.safety import filter as safety
 from gulim_console.safety.codes import SafetyCode
 
-Mapping = gulim.GulimArm | dmm.DmmArm
-MODES = ("gulim", "dmm")
+Mapping = ArmMapping
+MODES = tuple(modes.MODES)
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,7 @@ class ArmTeleop:
 
 
 def _start_mapping(mode: str, p: F64, q: F64) -> Mapping:
-    return dmm.start(p, q) if mode == "dmm" else gulim.start(p, q)
+    return modes.mode_of(mode).start(p, q)
 
 
 def start(
@@ -185,9 +187,7 @@ def _finite_hand(hand: HandInput) -> bool:
 
 
 def _release(m: Mapping, p: F64, qw: F64) -> Mapping:
-    if isinstance(m, dmm.DmmArm):
-        return dmm.hold_at(replace(m, engaged=False), p, qw)
-    return gulim.hold_at(gulim.step(m, False, p, qw), p, qw)
+    return modes.mode_of(m.mode).release(m, p, qw)
 
 
 def step(
@@ -273,17 +273,14 @@ def step(
             p, qw = se3.to_pose(ik.fk(q_rest))
             m = _release(m, p, qw)
             q_goal, q_from = q_rest, None
-        elif clutch and not was_engaged and isinstance(m, gulim.GulimArm):
+        elif clutch and not was_engaged and modes.mode_of(m.mode).reindexes:
             # Engage from where the arm really is (after a braked halt it may have moved
             # a little past the frozen target): engaging never moves the robot.
             q_rest = safety.stopping_point(sstate, cfg.safety, ik)
             p, qw = se3.to_pose(ik.fk(q_rest))
-            m = gulim.hold_at(m, p, qw)
+            m = modes.mode_of(m.mode).hold_at(m, p, qw)
             q_goal, q_from = q_rest, None
-        if isinstance(m, dmm.DmmArm):
-            m = dmm.step(m, clutch, hand.p_hand_m, hand.q_hand_wxyz)
-        else:
-            m = gulim.step(m, clutch, hand.p_hand_m, hand.q_hand_wxyz)
+        m = modes.mode_of(m.mode).step(m, clutch, hand.p_hand_m, hand.q_hand_wxyz)
         if m.engaged and not was_engaged:
             since = t_s
             psi_offset = (
@@ -295,7 +292,7 @@ def step(
             since, psi_offset = None, None
         if not cfg.elbow_follow:
             psi_offset = None
-        new_goal = m.engaged and (was_engaged or isinstance(m, dmm.DmmArm))
+        new_goal = m.engaged and (was_engaged or not modes.mode_of(m.mode).reindexes)
     t2 = tick()
     if new_goal:
         psi = None

@@ -47,6 +47,8 @@ MAX_TASK_S = 120.0
 """A run that is not done by then is stopped and scored as it is [s]."""
 SETTLE_S = 0.5
 MAPPINGS = ("gulim", "dmm")
+"""The paper's comparison: GuLiM against DMM (both in ``mapping.modes``); the operator
+models (``eval.operators``) know how to drive each."""
 
 
 @dataclass(frozen=True)

@@ -20,36 +20,23 @@ Pure; wxyz quaternions, metres, ``yumi_base_link``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
+from gulim_console.mapping.state import ArmMapping
 from gulim_console.math import quat
 from gulim_console.math.quat import F64
 
-
-@dataclass(frozen=True)
-class DmmArm:
-    """Mapping state of one arm under DMM (same target fields as ``gulim.GulimArm``)."""
-
-    p_target_m: F64
-    """Commanded TCP position, shape (3,) [m]."""
-    q_target_wxyz: F64
-    """Commanded TCP orientation, shape (4,)."""
-    engaged: bool = False
-    p_delta_m: F64 | None = None
-    """Fixed offset, set at the first sample and never changed."""
-    q_delta_wxyz: F64 | None = None
-    engage_count: int = 0
-    """How many times the deadman engaged (it never re-indexes)."""
+NAME = "dmm"
 
 
-def start(p_robot_m: F64, q_robot_wxyz: F64) -> DmmArm:
+def start(p_robot_m: F64, q_robot_wxyz: F64) -> ArmMapping:
     """Initial state at the robot's pose; the transform is taken at the first sample."""
-    return DmmArm(np.asarray(p_robot_m, float).copy(), quat.normalize(q_robot_wxyz))
+    return ArmMapping(NAME, np.asarray(p_robot_m, float).copy(), quat.normalize(q_robot_wxyz))
 
 
-def step(state: DmmArm, enabled: bool, p_hand_m: F64, q_hand_wxyz: F64) -> DmmArm:
+def step(state: ArmMapping, enabled: bool, p_hand_m: F64, q_hand_wxyz: F64) -> ArmMapping:
     """Advance by one operator sample; pure."""
     q_h = quat.normalize(q_hand_wxyz)
     p_h = np.asarray(p_hand_m, float)
@@ -72,8 +59,13 @@ def step(state: DmmArm, enabled: bool, p_hand_m: F64, q_hand_wxyz: F64) -> DmmAr
     )
 
 
-def hold_at(state: DmmArm, p_m: F64, q_wxyz: F64) -> DmmArm:
+def hold_at(state: ArmMapping, p_m: F64, q_wxyz: F64) -> ArmMapping:
     """Re-base the held target (the fixed transform is kept)."""
     return replace(
         state, p_target_m=np.asarray(p_m, float).copy(), q_target_wxyz=quat.normalize(q_wxyz)
     )
+
+
+def release(state: ArmMapping, p_m: F64, q_wxyz: F64) -> ArmMapping:
+    """Disengaged, the target frozen at ``(p_m, q_wxyz)``; the fixed transform is kept."""
+    return hold_at(replace(state, engaged=False), p_m, q_wxyz)

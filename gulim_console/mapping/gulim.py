@@ -31,66 +31,56 @@ everything in ``yumi_base_link``; the hand pose is the operator's F_handM in rob
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 
 import numpy as np
 
+from gulim_console.mapping.state import ArmMapping
 from gulim_console.math import quat
 from gulim_console.math.quat import F64
 
-
-@dataclass(frozen=True)
-class GulimArm:
-    """Mapping state of one arm."""
-
-    p_target_m: F64
-    """Commanded TCP position, shape (3,) [m]."""
-    q_target_wxyz: F64
-    """Commanded TCP orientation, shape (4,)."""
-    engaged: bool = False
-    p_delta_m: F64 | None = None
-    """``p_δ`` of eq. 3, set at the engage [m]."""
-    q_delta_wxyz: F64 | None = None
-    """``q_δ = q_h(i)⁻¹ ⊗ q_r(i)`` (eq. 4, world reading), set at the engage."""
-    engage_count: int = 0
-    """How many times the clutch engaged (each engage re-indexes the offset)."""
+NAME = "gulim"
 
 
-def start(p_robot_m: F64, q_robot_wxyz: F64) -> GulimArm:
+def start(p_robot_m: F64, q_robot_wxyz: F64) -> ArmMapping:
     """Initial state: the target is where the robot is, clutch released."""
-    return GulimArm(np.asarray(p_robot_m, float).copy(), quat.normalize(q_robot_wxyz))
+    return ArmMapping(NAME, np.asarray(p_robot_m, float).copy(), quat.normalize(q_robot_wxyz))
 
 
-def step(state: GulimArm, clutch_engaged: bool, p_hand_m: F64, q_hand_wxyz: F64) -> GulimArm:
-    """Advance the mapping by one operator sample; pure."""
+def step(state: ArmMapping, clutch_engaged: bool, p_hand_m: F64, q_hand_wxyz: F64) -> ArmMapping:
+    """Advance the mapping by one operator sample; pure.
+
+    On the engage the offsets are taken: ``p_δ`` of eq. 3 and ``q_δ = q_h(i)⁻¹ ⊗ q_r(i)``
+    (eq. 4, world reading); each engage re-indexes them.
+    """
     if not clutch_engaged:
         if not state.engaged:
             return state
-        return GulimArm(
-            state.p_target_m, state.q_target_wxyz, False, None, None, state.engage_count
-        )
+        return replace(state, engaged=False, p_delta_m=None, q_delta_wxyz=None)
     q_h = quat.normalize(q_hand_wxyz)
     p_h = np.asarray(p_hand_m, float)
     if not state.engaged or state.p_delta_m is None or state.q_delta_wxyz is None:
-        p_delta = state.p_target_m - p_h
-        q_delta = quat.multiply(quat.inverse(q_h), state.q_target_wxyz)
-        return GulimArm(
-            state.p_target_m, state.q_target_wxyz, True, p_delta, q_delta, state.engage_count + 1
+        return replace(
+            state,
+            engaged=True,
+            p_delta_m=state.p_target_m - p_h,
+            q_delta_wxyz=quat.multiply(quat.inverse(q_h), state.q_target_wxyz),
+            engage_count=state.engage_count + 1,
         )
-    p_target = p_h + state.p_delta_m
-    q_target = quat.normalize(quat.multiply(q_h, state.q_delta_wxyz))
-    return GulimArm(
-        p_target, q_target, True, state.p_delta_m, state.q_delta_wxyz, state.engage_count
+    return replace(
+        state,
+        p_target_m=p_h + state.p_delta_m,
+        q_target_wxyz=quat.normalize(quat.multiply(q_h, state.q_delta_wxyz)),
     )
 
 
-def hold_at(state: GulimArm, p_m: F64, q_wxyz: F64) -> GulimArm:
+def hold_at(state: ArmMapping, p_m: F64, q_wxyz: F64) -> ArmMapping:
     """Re-base the held target (e.g. when IK could only reach a nearby pose)."""
-    return GulimArm(
-        np.asarray(p_m, float).copy(),
-        quat.normalize(q_wxyz),
-        state.engaged,
-        state.p_delta_m,
-        state.q_delta_wxyz,
-        state.engage_count,
+    return replace(
+        state, p_target_m=np.asarray(p_m, float).copy(), q_target_wxyz=quat.normalize(q_wxyz)
     )
+
+
+def release(state: ArmMapping, p_m: F64, q_wxyz: F64) -> ArmMapping:
+    """Released, the target frozen at ``(p_m, q_wxyz)``; the next engage re-indexes."""
+    return hold_at(replace(state, engaged=False, p_delta_m=None, q_delta_wxyz=None), p_m, q_wxyz)
