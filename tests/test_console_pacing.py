@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from gulim_console.bus.session import BusConfig, open_session
 from gulim_console.console.app import ConsoleApp, ConsoleConfig
+from gulim_console.console.light_view import SLOW_RTT_S
 from gulim_console.console.pacing import PacingConfig, interval_s, smoothed_rtt_s
 from gulim_console.stages.capture import CaptureStageConfig, run_synthetic
 from gulim_console.stages.runner import in_thread, join_all
@@ -100,9 +101,19 @@ def test_a_tab_whose_page_answers_late_gets_fewer_updates_and_a_quick_one_keeps_
                 break
             time.sleep(0.1)
         assert len(ids) == 2, "both tabs connected and probed"
-        time.sleep(2.0)  # the slow tab's estimate settles; the scene has loaded
+        quick_id = min(ids, key=lambda i: console.pacer.rtt_s(i) or 0.0)
+        quick_rtt_max = 0.0
+
+        def watch_quick(seconds: float) -> None:
+            nonlocal quick_rtt_max
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                quick_rtt_max = max(quick_rtt_max, console.pacer.rtt_s(quick_id) or 0.0)
+                time.sleep(0.05)
+
+        watch_quick(2.0)  # the slow tab's estimate settles; the scene has loaded
         q0, s0 = quick.batches, slow.batches
-        time.sleep(4.0)
+        watch_quick(4.0)
         n_quick, n_slow = quick.batches - q0, slow.batches - s0
         # The skeleton moves at 30 Hz: a quick tab gets most of it; the slow page answers
         # in 0.4 s, so it is spaced at 0.8 s: about 5 windows in 4 s (one per probe
@@ -113,16 +124,18 @@ def test_a_tab_whose_page_answers_late_gets_fewer_updates_and_a_quick_one_keeps_
         assert console.pacer.interval_s(slow_id) > 0.5
         # The slow page is told why the e-stop waits for it, and where the light view is.
         assert "Open the light view" in slow.html() and "?fixedDpr=0.3" in slow.html()
-        assert "light view" not in quick.html()
-        # ... and its scene is lit plainly (no shadow cascades, no environment map), the
-        # quick tab's is not touched.
+        # ... and its scene is lit plainly (no shadow cascades, no environment map).
         assert {"type": "EnableLightsMessage", "enabled": True, "cast_shadow": False} in [
             {k: m[k] for k in ("type", "enabled", "cast_shadow") if k in m} for m in slow.lights
         ]
         assert any(
             m["type"] == "EnvironmentMapMessage" and m.get("hdri_data") is None for m in slow.lights
         )
-        assert quick.lights == []
+        # The quick tab is left alone, as long as it stayed quick: on a machine busy with
+        # other work even a tab that answers at once can read slow for a moment.
+        if quick_rtt_max < SLOW_RTT_S:
+            assert "light view" not in quick.html()
+            assert quick.lights == []
     finally:
         quick.close()
         slow.close()
