@@ -23,10 +23,8 @@ from tests.buslib import free_port
 from tests.simloop import engine_on_sim
 
 CYCLE_S = 8.0
-"""The synthetic pick-and-place, shortened: reach, grasp, carry, re-index, carry, place..."""
-RECORD_S = 5.0
-"""Ends while the block is carried back from B: GuLiM and DMM then hold the gripper more
-than 40 mm apart (they do from 2.6 to 6.0 s into the 8 s cycle, after the first re-index)."""
+"""The synthetic pick-and-place, shortened: reach, grasp, move, release, re-index, move back."""
+RECORD_S = 7.0
 
 
 MAX_MISSED_SHARE = 0.01
